@@ -1,0 +1,7 @@
+//! Transitions and batches: the CSV format of CONTRACTS §1, read and written.
+
+mod batch;
+mod csv_io;
+
+pub use batch::{Batch, Summary, Transition};
+pub use csv_io::{DatasetError, read_csv, read_csv_from, write_csv, write_csv_to};

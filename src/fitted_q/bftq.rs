@@ -1,0 +1,116 @@
+//! Budgeted Fitted-Q (Algorithm 2, eq. 5-6, with the policies of §4.4).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::iterate::iterate;
+use super::{BudgetModel, ByAction, Observer, PolicyTargets, QFunctions, QScratch, Trained, fit_seed, hull_points};
+use crate::dataset::Batch;
+use crate::hull::Hull;
+use crate::params::ValidTrainParams;
+use crate::regressor::Rows;
+
+/// Runs BFTQ on `batch`.
+pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, obs: &mut dyn Observer) -> Trained {
+    let started = Instant::now();
+    let p = params.get();
+    let grid = params.grid();
+    let (gamma, gamma_c) = (p.gamma, p.gamma_c);
+    let block = n_actions * grid.len() * 2;
+    let by_action = ByAction::new(batch, n_actions);
+    let bootstrap = |live: &[usize], q_next: &[f64], targets: &mut [f64]| {
+        bellman_targets(live, q_next, block, grid, gamma, gamma_c, targets);
+    };
+    let (q, mut report) = iterate(batch, &by_action, grid, params, obs, &bootstrap);
+    obs.stage("fitting π and b");
+    let t = Instant::now();
+    let pi_b = fit_policy(batch, n_actions, &q, params);
+    report.policy_fit_s = t.elapsed().as_secs_f64();
+    report.total_s = started.elapsed().as_secs_f64();
+    Trained {
+        grid: grid.to_vec(),
+        q,
+        pi_b: Some(pi_b),
+        report,
+    }
+}
+
+/// Adds `γ V_r(s', β_j)` and `γ_c V_c(s', β_j)` to the targets of the live
+/// rows, where V is the SOLVE value of the next state's hull. One hull per
+/// next state, read at every grid budget.
+fn bellman_targets(
+    live: &[usize],
+    q_next: &[f64],
+    block: usize,
+    grid: &[f64],
+    gamma: f64,
+    gamma_c: f64,
+    targets: &mut [f64],
+) {
+    let k2 = grid.len() * 2;
+    let additions: Vec<f64> = q_next
+        .par_chunks(block)
+        .map_init(
+            || (Vec::new(), Hull::default()),
+            |(points, hull), q_block| {
+                hull_points(q_block, grid, points);
+                hull.rebuild(points);
+                let mut add = Vec::with_capacity(k2);
+                for &b in grid {
+                    let (v_r, v_c) = hull.value_at(b);
+                    add.push(gamma * v_r);
+                    add.push(gamma_c * v_c);
+                }
+                add
+            },
+        )
+        .flatten()
+        .collect();
+    for (j, &i) in live.iter().enumerate() {
+        let dst = &mut targets[i * k2..(i + 1) * k2];
+        dst.iter_mut()
+            .zip(&additions[j * k2..(j + 1) * k2])
+            .for_each(|(t, a)| *t += a);
+    }
+}
+
+/// SOLVE at every batch state and grid budget, then one fit of π and b.
+fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTrainParams) -> BudgetModel {
+    let p = params.get();
+    let grid = params.grid();
+    let d = batch.state_dim;
+    let (mut q_states, mut scratch) = (Vec::new(), QScratch::default());
+    q.predict(&batch.states, d, grid, &mut q_states, &mut scratch);
+    let width = PolicyTargets::width(n_actions);
+    let targets: Vec<f64> = q_states
+        .par_chunks(q.block_len(grid.len()))
+        .map_init(
+            || (Vec::new(), Hull::default()),
+            |(points, hull), q_block| {
+                hull_points(q_block, grid, points);
+                hull.rebuild(points);
+                let mut out = vec![0.0; grid.len() * width];
+                for (j, &b) in grid.iter().enumerate() {
+                    let row = &mut out[j * width..(j + 1) * width];
+                    for (end, prob) in hull.solve(b).ends() {
+                        row[end.action] += prob;
+                        row[n_actions + end.action] += prob * end.budget;
+                    }
+                }
+                out
+            },
+        )
+        .flatten()
+        .collect();
+    let seed = fit_seed(p.seed, usize::MAX >> 44, 0);
+    BudgetModel::fit(
+        p.budget_mode,
+        params.forest(),
+        Rows::new(&batch.states, d),
+        &targets,
+        grid,
+        width,
+        seed,
+    )
+}

@@ -1,0 +1,118 @@
+//! A regressor over (state, budget) for the grid budgets, in either budget mode.
+
+use serde::{Deserialize, Serialize};
+
+use crate::params::BudgetMode;
+use crate::regressor::{Forest, Regressor, Rows, ValidForestParams};
+
+/// `m` outputs for every state and every budget of a `k`-point grid.
+///
+/// Targets and predictions share one layout: for each state, `k` blocks of
+/// `m` values, grid budget `β_0` first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BudgetModel {
+    mode: BudgetMode,
+    state_dim: usize,
+    k: usize,
+    m: usize,
+    forest: Forest,
+}
+
+impl BudgetModel {
+    /// Fits on `states` (`n x d`) with `targets` (`n x k x m`).
+    ///
+    /// - [`BudgetMode::Feature`]: each state is duplicated over the grid as
+    ///   the row `[s, β_j]`, with `m` outputs (the paper's augmentation).
+    /// - [`BudgetMode::Axis`]: one row per state, `k * m` outputs.
+    pub fn fit(
+        mode: BudgetMode,
+        params: &ValidForestParams,
+        states: Rows<'_>,
+        targets: &[f64],
+        grid: &[f64],
+        m: usize,
+        seed: u64,
+    ) -> BudgetModel {
+        let (d, k) = (states.cols, grid.len());
+        debug_assert_eq!(targets.len(), states.len() * k * m);
+        let forest = match mode {
+            BudgetMode::Axis => params.fit(states, Rows::new(targets, k * m), seed),
+            BudgetMode::Feature => {
+                let x = augment(states.data, d, grid);
+                params.fit(Rows::new(&x, d + 1), Rows::new(targets, m), seed)
+            }
+        };
+        BudgetModel {
+            mode,
+            state_dim: d,
+            k,
+            m,
+            forest,
+        }
+    }
+
+    /// Predicts every grid budget for every state of `states` (`n x d`) into
+    /// `out` (`n x k x m`). `scratch` holds the augmented rows of the feature
+    /// mode between calls, so repeated calls do not allocate.
+    pub fn predict_grid(&self, states: &[f64], grid: &[f64], out: &mut [f64], scratch: &mut Vec<f64>) {
+        match self.mode {
+            BudgetMode::Axis => self.forest.predict_into(states, out),
+            BudgetMode::Feature => {
+                augment_into(states, self.state_dim, grid, scratch);
+                self.forest.predict_into(scratch, out);
+            }
+        }
+    }
+
+    /// Grid size.
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Outputs per grid budget.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+
+    /// The budget mode.
+    pub fn mode(&self) -> BudgetMode {
+        self.mode
+    }
+
+    /// The underlying forest.
+    pub fn forest(&self) -> &Forest {
+        &self.forest
+    }
+
+    /// Checks a model read from a file.
+    pub(crate) fn validate(&self, state_dim: usize, k: usize, m: usize) -> Result<(), String> {
+        if self.state_dim != state_dim || self.k != k || self.m != m {
+            return Err(format!(
+                "a budget model has shape (d={}, k={}, m={}), expected (d={state_dim}, k={k}, m={m})",
+                self.state_dim, self.k, self.m
+            ));
+        }
+        match self.mode {
+            BudgetMode::Axis => self.forest.validate(state_dim, k * m),
+            BudgetMode::Feature => self.forest.validate(state_dim + 1, m),
+        }
+    }
+}
+
+fn augment(states: &[f64], d: usize, grid: &[f64]) -> Vec<f64> {
+    let mut x = Vec::new();
+    augment_into(states, d, grid, &mut x);
+    x
+}
+
+/// Rows `[s_i, β_j]` for every state `i` and grid budget `j`, in that order.
+fn augment_into(states: &[f64], d: usize, grid: &[f64], x: &mut Vec<f64>) {
+    x.clear();
+    x.reserve(states.len() / d * grid.len() * (d + 1));
+    for s in states.chunks_exact(d) {
+        for &b in grid {
+            x.extend_from_slice(s);
+            x.push(b);
+        }
+    }
+}

@@ -1,0 +1,51 @@
+//! FTQ(λ): Fitted-Q on the penalised reward, greedy (paper §3).
+//!
+//! Each action's model predicts the pair (Q_r, Q_c) of the greedy policy on
+//! `Q_r - λ Q_c`, each with its own discount, so that an FTQ model reports
+//! the cost it expects as well as the reward. With γ = γ_c this is exactly
+//! Fitted-Q on `r - λ c`.
+
+use std::time::Instant;
+
+use super::iterate::iterate;
+use super::{ByAction, Observer, Trained};
+use crate::dataset::Batch;
+use crate::params::ValidTrainParams;
+
+/// The one-point grid of an FTQ model: its Q-functions ignore the budget.
+pub const FTQ_GRID: [f64; 1] = [0.0];
+
+/// The greedy action on `q_r - λ q_c` in a block `[action][q_r, q_c]`
+/// (ties: the lowest index).
+pub fn greedy(block: &[f64], lambda: f64) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (a, pair) in block.chunks_exact(2).enumerate() {
+        let v = pair[0] - lambda * pair[1];
+        if v > best.1 {
+            best = (a, v);
+        }
+    }
+    best.0
+}
+
+pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, obs: &mut dyn Observer) -> Trained {
+    let started = Instant::now();
+    let p = params.get();
+    let (gamma, gamma_c, lambda) = (p.gamma, p.gamma_c, p.lambda);
+    let by_action = ByAction::new(batch, n_actions);
+    let bootstrap = |live: &[usize], q_next: &[f64], targets: &mut [f64]| {
+        for (&i, block) in live.iter().zip(q_next.chunks_exact(n_actions * 2)) {
+            let a = greedy(block, lambda);
+            targets[2 * i] += gamma * block[2 * a];
+            targets[2 * i + 1] += gamma_c * block[2 * a + 1];
+        }
+    };
+    let (q, mut report) = iterate(batch, &by_action, &FTQ_GRID, params, obs, &bootstrap);
+    report.total_s = started.elapsed().as_secs_f64();
+    Trained {
+        grid: FTQ_GRID.to_vec(),
+        q,
+        pi_b: None,
+        report,
+    }
+}

@@ -1,0 +1,132 @@
+//! The trainers: Budgeted Fitted-Q (paper §4, Algorithm 2) and FTQ(λ) (§3).
+//!
+//! Both iterate: compute Bellman targets on the batch from the current
+//! Q-functions, refit the Q-functions, until the targets stop moving or the
+//! iteration cap is hit. BFTQ's targets at a next state come from SOLVE on
+//! that state's hull, built once per iteration and read at every grid
+//! budget. After the last iteration BFTQ fits the behaviour and budget
+//! policies π and b on the SOLVE outputs at the batch states (§4.4), so that
+//! serving needs no optimisation.
+
+mod bftq;
+mod budget_model;
+mod ftq;
+mod iterate;
+mod q;
+mod report;
+
+pub use budget_model::BudgetModel;
+pub use ftq::{FTQ_GRID, greedy};
+pub use q::{QFunctions, QScratch, hull_points};
+pub use report::{IterationReport, Observer, TrainReport};
+
+use crate::dataset::Batch;
+use crate::params::{Algorithm, ValidTrainParams};
+use crate::regressor::Rows;
+
+/// What a training run produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trained {
+    /// The budget grid of the Q-functions (for FTQ, the single budget 0).
+    pub grid: Vec<f64>,
+    /// Q_r and Q_c per action over the grid (for FTQ, a one-point grid).
+    pub q: QFunctions,
+    /// BFTQ only: π and b at every grid budget (see [`PolicyTargets`]).
+    pub pi_b: Option<BudgetModel>,
+    pub report: TrainReport,
+}
+
+/// Layout of the π/b model's outputs at each grid budget: the probability of
+/// each action, then each action's probability times the budget it passes on.
+/// Regressing the product keeps leaf averages consistent: the budget of an
+/// action is recovered as `mass / p`, a probability-weighted mean.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicyTargets;
+
+impl PolicyTargets {
+    /// Outputs per grid budget for `n_actions` actions.
+    pub fn width(n_actions: usize) -> usize {
+        2 * n_actions
+    }
+}
+
+/// Why a batch cannot be trained on.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum TrainError {
+    #[error("the batch holds no transition")]
+    Empty,
+    #[error(
+        "action {action} never appears in the batch: nothing can be learned of it (log it, or lower the action count)"
+    )]
+    UnseenAction { action: usize },
+    #[error("the batch uses action {action} but the model has {n_actions} actions")]
+    TooFewActions { action: usize, n_actions: usize },
+}
+
+/// Trains the algorithm `params` names on `batch`. `n_actions` is the action
+/// count the model will have; every action must appear in the batch.
+pub fn train(
+    batch: &Batch,
+    n_actions: usize,
+    params: &ValidTrainParams,
+    observer: &mut dyn Observer,
+) -> Result<Trained, TrainError> {
+    if batch.is_empty() {
+        return Err(TrainError::Empty);
+    }
+    let mut seen = vec![false; n_actions];
+    for &a in &batch.actions {
+        match seen.get_mut(a) {
+            Some(s) => *s = true,
+            None => return Err(TrainError::TooFewActions { action: a, n_actions }),
+        }
+    }
+    if let Some(action) = seen.iter().position(|s| !s) {
+        return Err(TrainError::UnseenAction { action });
+    }
+    Ok(match params.get().algo {
+        Algorithm::Bftq => bftq::train(batch, n_actions, params, observer),
+        Algorithm::Ftq => ftq::train(batch, n_actions, params, observer),
+    })
+}
+
+/// Rows of the batch grouped by action: indices, and their states packed.
+pub(crate) struct ByAction {
+    pub rows: Vec<Vec<usize>>,
+    pub states: Vec<Vec<f64>>,
+}
+
+impl ByAction {
+    pub fn new(batch: &Batch, n_actions: usize) -> Self {
+        let mut rows = vec![Vec::new(); n_actions];
+        let mut states = vec![Vec::new(); n_actions];
+        for i in 0..batch.len() {
+            let a = batch.actions[i];
+            rows[a].push(i);
+            states[a].extend_from_slice(batch.state(i));
+        }
+        ByAction { rows, states }
+    }
+
+    pub fn state_rows(&self, a: usize, d: usize) -> Rows<'_> {
+        Rows::new(&self.states[a], d)
+    }
+}
+
+/// A seed for the fit of `action` at `iteration`, derived from the run's seed.
+pub(crate) fn fit_seed(seed: u64, iteration: usize, action: usize) -> u64 {
+    crate::rng::Rng::stream(seed, ((iteration as u64) << 20) | action as u64).next_u64()
+}
+
+/// Root mean square of `a - b`.
+pub(crate) fn rms_diff(a: impl Iterator<Item = f64>, b: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for (x, y) in a.zip(b) {
+        s += (x - y) * (x - y);
+        n += 1;
+    }
+    if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

@@ -1,0 +1,98 @@
+//! The pair of Q-functions (Q_r, Q_c), one budget model per action.
+
+use serde::{Deserialize, Serialize};
+
+use super::BudgetModel;
+use crate::hull::Point;
+
+/// Q_r and Q_c for every action at every grid budget.
+///
+/// Predictions are laid out per state as `[action][grid budget][q_r, q_c]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QFunctions {
+    per_action: Vec<BudgetModel>,
+}
+
+/// Reusable buffers for [`QFunctions::predict`].
+#[derive(Debug, Default)]
+pub struct QScratch {
+    one: Vec<f64>,
+    aug: Vec<f64>,
+}
+
+impl QFunctions {
+    /// Wraps one fitted model per action (each with 2 outputs per budget).
+    pub fn new(per_action: Vec<BudgetModel>) -> Self {
+        QFunctions { per_action }
+    }
+
+    /// Number of actions.
+    pub fn n_actions(&self) -> usize {
+        self.per_action.len()
+    }
+
+    /// The per-action models.
+    pub fn models(&self) -> &[BudgetModel] {
+        &self.per_action
+    }
+
+    /// Values per state (`n_actions * k * 2`).
+    pub fn block_len(&self, k: usize) -> usize {
+        self.per_action.len() * k * 2
+    }
+
+    /// Predicts every action at every grid budget for each row of `states`
+    /// into `out`, resized to `n * n_actions * k * 2`.
+    pub fn predict(&self, states: &[f64], state_dim: usize, grid: &[f64], out: &mut Vec<f64>, s: &mut QScratch) {
+        let (n, k, a_n) = (states.len() / state_dim, grid.len(), self.per_action.len());
+        out.resize(n * a_n * k * 2, 0.0);
+        s.one.resize(n * k * 2, 0.0);
+        for (a, model) in self.per_action.iter().enumerate() {
+            model.predict_grid(states, grid, &mut s.one, &mut s.aug);
+            for i in 0..n {
+                let dst = (i * a_n + a) * k * 2;
+                out[dst..dst + k * 2].copy_from_slice(&s.one[i * k * 2..(i + 1) * k * 2]);
+            }
+        }
+    }
+
+    /// Predicts one action's (q_r, q_c) grid for each row of `states` into
+    /// `out`, resized to `n * k * 2`.
+    pub fn predict_action(
+        &self,
+        action: usize,
+        states: &[f64],
+        state_dim: usize,
+        grid: &[f64],
+        out: &mut Vec<f64>,
+        s: &mut QScratch,
+    ) {
+        out.resize(states.len() / state_dim * grid.len() * 2, 0.0);
+        self.per_action[action].predict_grid(states, grid, out, &mut s.aug);
+    }
+
+    /// Checks models read from a file.
+    pub(crate) fn validate(&self, state_dim: usize, n_actions: usize, k: usize) -> Result<(), String> {
+        if self.per_action.len() != n_actions {
+            return Err(format!(
+                "{} Q-function models for {n_actions} actions",
+                self.per_action.len()
+            ));
+        }
+        self.per_action.iter().try_for_each(|m| m.validate(state_dim, k, 2))
+    }
+}
+
+/// The (Q_c, Q_r) points of one state's prediction block, for the hull.
+pub fn hull_points(block: &[f64], grid: &[f64], points: &mut Vec<Point>) {
+    let k = grid.len();
+    points.clear();
+    for (j, pair) in block.chunks_exact(2).enumerate() {
+        points.push(Point {
+            q_r: pair[0],
+            q_c: pair[1],
+            action: j / k,
+            budget: grid[j % k],
+        });
+    }
+}

@@ -1,0 +1,186 @@
+//! The paper's toy problems, solved exactly by one tree with leaf size 1.
+
+use super::*;
+use crate::dataset::{Batch, Transition};
+use crate::params::{BudgetMode, TrainParams};
+use crate::policy::{BudgetedPolicy, Mode};
+use crate::regressor::{ForestParams, RegressorKind};
+use crate::rng::Rng;
+
+pub(crate) fn one_hot(i: usize, d: usize) -> Vec<f64> {
+    (0..d).map(|j| if i == j { 1.0 } else { 0.0 }).collect()
+}
+
+fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
+    TrainParams {
+        budget_max,
+        budget_steps: 21,
+        iterations: 10,
+        tolerance: 1e-12,
+        budget_mode: mode,
+        regressor: ForestParams {
+            kind: RegressorKind::Tree,
+            trees: 1,
+            min_leaf: 1,
+            max_depth: 0,
+            candidates: 0,
+        },
+        ..TrainParams::default()
+    }
+}
+
+/// Fig. 1: from s0, `safe` ends with (0, 0), `risky` with (10, 1).
+pub(crate) fn fig1_batch() -> Batch {
+    let s0 = one_hot(0, 1);
+    let mut b = Batch::new(1, 2);
+    for (a, r, c) in [(0, 0.0, 0.0), (1, 10.0, 1.0)] {
+        b.push(Transition {
+            state: &s0,
+            action: a,
+            reward: r,
+            cost: c,
+            next_state: &s0,
+            done: true,
+        });
+    }
+    b
+}
+
+/// Fig. 3 (§4.1): s0 -a0-> s1 (0, 0); s0 -a1-> s2 (2, 1); from s1, a0 ends
+/// with (10, 2) and a1 with (5, 5); from s2, a0 ends with (9, 2), a1 with (0, 0).
+pub(crate) fn fig3_batch() -> Batch {
+    let s = |i| one_hot(i, 3);
+    let mut b = Batch::new(3, 2);
+    let rows = [
+        (0, 0, 0.0, 0.0, 1, false),
+        (0, 1, 2.0, 1.0, 2, false),
+        (1, 0, 10.0, 2.0, 0, true),
+        (1, 1, 5.0, 5.0, 0, true),
+        (2, 0, 9.0, 2.0, 0, true),
+        (2, 1, 0.0, 0.0, 0, true),
+    ];
+    for (from, a, r, c, to, done) in rows {
+        b.push(Transition {
+            state: &s(from),
+            action: a,
+            reward: r,
+            cost: c,
+            next_state: &s(to),
+            done,
+        });
+    }
+    b
+}
+
+pub(crate) fn policy_of(batch: &Batch, params: TrainParams) -> BudgetedPolicy {
+    let params = params.check().expect("valid params");
+    let t = train(batch, batch.n_actions, &params, &mut ()).expect("trains");
+    let names = (0..batch.n_actions).map(|a| format!("a{a}")).collect();
+    BudgetedPolicy::new(
+        params.get().algo,
+        batch.state_dim,
+        names,
+        t.grid,
+        params.get().lambda,
+        t.q,
+        t.pi_b,
+    )
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-6
+}
+
+#[test]
+fn fig1_mixes_safe_and_risky() {
+    for mode in [BudgetMode::Feature, BudgetMode::Axis] {
+        let policy = policy_of(&fig1_batch(), exact_params(1.0, mode));
+        for exec in [Mode::Fitted, Mode::Hull] {
+            let mut rng = Rng::new(0);
+            let d = policy.act(&[1.0], 0.5, exec, &mut rng).expect("acts");
+            assert!(close(d.probabilities[1], 0.5), "{mode:?} {exec:?} {d:?}");
+            assert!(close(d.expected_reward, 5.0) && close(d.expected_cost, 0.5), "{d:?}");
+            let d = policy.act(&[1.0], 0.25, exec, &mut rng).expect("acts");
+            assert!(
+                close(d.expected_reward, 2.5) && close(d.probabilities[1], 0.25),
+                "{d:?}"
+            );
+            assert!(!d.infeasible);
+        }
+    }
+}
+
+#[test]
+fn fig3_passes_the_right_budget_down() {
+    for mode in [BudgetMode::Feature, BudgetMode::Axis] {
+        let policy = policy_of(&fig3_batch(), exact_params(5.0, mode));
+        let s0 = one_hot(0, 3);
+        let s2 = one_hot(2, 3);
+        for exec in [Mode::Fitted, Mode::Hull] {
+            let mut rng = Rng::new(1);
+            let d = policy.act(&s0, 1.5, exec, &mut rng).expect("acts");
+            assert!(close(d.expected_reward, 6.0), "{mode:?} {exec:?} {d:?}");
+            assert!(close(d.probabilities[0], 0.5), "{d:?}");
+            // Taking a1 passes budget 0 to s2, where a1 (reward 0) is played.
+            assert!(close(d.next_budgets[1], 0.0), "{d:?}");
+            let at_s2 = policy.act(&s2, d.next_budgets[1], exec, &mut rng).expect("acts");
+            assert!(close(at_s2.probabilities[1], 1.0), "{at_s2:?}");
+            let d = policy.act(&s0, 2.5, exec, &mut rng).expect("acts");
+            assert!(close(d.expected_reward, 10.5), "{mode:?} {exec:?} {d:?}");
+            for beta in [3.0, 4.0, 5.0] {
+                let d = policy.act(&s0, beta, exec, &mut rng).expect("acts");
+                assert!(close(d.expected_reward, 11.0), "β={beta} {d:?}");
+                assert!(close(d.probabilities[1], 1.0) && close(d.next_budgets[1], 2.0), "{d:?}");
+            }
+            for beta in [0.0, 0.5, 0.99] {
+                let d = policy.act(&s0, beta, exec, &mut rng).expect("acts");
+                assert!(d.infeasible, "β={beta} {d:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn training_is_deterministic_for_a_seed() {
+    let batch = fig3_batch();
+    let params = TrainParams {
+        regressor: ForestParams {
+            trees: 4,
+            min_leaf: 1,
+            ..ForestParams::default()
+        },
+        budget_max: 5.0,
+        seed: 9,
+        ..TrainParams::default()
+    }
+    .check()
+    .expect("valid");
+    let a = train(&batch, 2, &params, &mut ()).expect("trains");
+    let b = train(&batch, 2, &params, &mut ()).expect("trains");
+    assert_eq!((a.q, a.pi_b), (b.q, b.pi_b));
+}
+
+#[test]
+fn ftq_trades_reward_for_cost_by_lambda() {
+    let batch = fig1_batch();
+    for (lambda, action) in [(0.0, 1), (5.0, 1), (20.0, 0)] {
+        let params = TrainParams {
+            algo: crate::params::Algorithm::Ftq,
+            lambda,
+            ..exact_params(1.0, BudgetMode::Axis)
+        };
+        let policy = policy_of(&batch, params);
+        let d = policy.act(&[1.0], 0.3, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+        assert_eq!(d.action, action, "λ={lambda} {d:?}");
+        assert_eq!(d.probabilities[action], 1.0);
+        assert_eq!(d.mode, "greedy");
+    }
+}
+
+#[test]
+fn a_batch_missing_an_action_is_refused() {
+    let batch = fig1_batch();
+    let params = TrainParams::default().check().expect("valid");
+    let err = train(&batch, 3, &params, &mut ()).expect_err("action 2 is never logged");
+    assert_eq!(err, TrainError::UnseenAction { action: 2 });
+}

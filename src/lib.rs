@@ -1,0 +1,39 @@
+//! # bftq: Budgeted Fitted-Q
+//!
+//! From a batch of logged transitions `(s, a, r, c, s', done)`, bftq fits a
+//! *budgeted* policy with Budgeted Fitted-Q (Carrara et al., "A Fitted-Q
+//! Algorithm for Budgeted MDPs"): two Q-functions over (state, action,
+//! budget), `q_r` for reward and `q_c` for cost, and a policy that, for any
+//! budget, plays the best mixture of two actions whose expected cost stays
+//! within the budget. The budget is an input of the policy: one model serves
+//! every budget. The FTQ(λ) baseline (Fitted-Q on `r - λ c`) is built with
+//! the same parts.
+//!
+//! # Layout
+//! - [`dataset`]: `Transition`, `Batch`, the batch CSV format (read, write, errors with line and column).
+//! - [`regressor`]: fit/predict traits, multi-output regression trees and extra-trees.
+//! - [`hull`]: the upper concave hull of (Q_c, Q_r) points and SOLVE, the mixture for a budget.
+//! - [`fitted_q`]: the BFTQ and FTQ(λ) trainers and their budget representations.
+//! - [`policy`]: `BudgetedPolicy::act(state, budget) -> Decision`, fitted or exact-hull execution.
+//! - [`model`]: the versioned, checksummed model file: save, load, validate.
+//! - [`params`]: training hyperparameters, checked once into valid types.
+//! - [`env`]: simulators: the `Env` trait and the paper's continuous 2-D world.
+//! - [`eval`]: rollouts and budget sweeps.
+//! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
+//! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
+
+pub mod dataset;
+pub mod env;
+pub mod error;
+pub mod eval;
+pub mod fitted_q;
+pub mod hash;
+pub mod hull;
+pub mod model;
+pub mod params;
+pub mod policy;
+pub mod regressor;
+pub mod rng;
+pub mod server;
+
+pub use error::{Error, Result};

@@ -1,0 +1,210 @@
+//! Saving, loading and validating model files.
+
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::dataset::Summary;
+use crate::fitted_q::{PolicyTargets, TrainReport};
+use crate::hash::fnv1a64;
+use crate::params::{Algorithm, TrainParams, budget_grid};
+use crate::policy::BudgetedPolicy;
+
+const MAGIC: &[u8; 8] = b"BFTQMODL";
+/// The format this build writes, and the newest it reads.
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8;
+
+/// A model file that cannot be written or read.
+#[derive(Debug, Error)]
+pub enum ModelError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not a bftq model file (bad magic bytes)")]
+    NotAModel { path: String },
+    #[error("{path}: model format {found} is newer than this bftq reads (up to {FORMAT_VERSION}); upgrade bftq")]
+    NewerFormat { path: String, found: u32 },
+    #[error("{path}: truncated model file ({found} bytes, expected {expected})")]
+    Truncated { path: String, found: u64, expected: u64 },
+    #[error("{path}: corrupt model file ({reason})")]
+    Corrupt { path: String, reason: String },
+    #[error("{path}: invalid model: {reason}")]
+    Invalid { path: String, reason: String },
+}
+
+/// How a model was trained: everything needed to tell models apart and to
+/// train one again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingInfo {
+    /// The bftq version that trained it.
+    pub bftq_version: String,
+    /// The settings (γ, γ_c, λ, grid, regressor, seed, ...).
+    pub params: TrainParams,
+    /// FNV-1a fingerprint of the training batch (hex).
+    pub data_fingerprint: String,
+    /// What the batch held.
+    pub data_summary: Summary,
+    /// Residuals and timings per iteration.
+    pub report: TrainReport,
+}
+
+/// A trained model: its training record and its policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    pub info: TrainingInfo,
+    pub policy: BudgetedPolicy,
+}
+
+impl Model {
+    /// The file bytes of this model.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
+        let payload = postcard::to_stdvec(self).map_err(|e| ModelError::Corrupt {
+            path: "<memory>".into(),
+            reason: format!("cannot encode: {e}"),
+        })?;
+        let mut out = Vec::with_capacity(HEADER + payload.len() + 8);
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&payload);
+        out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
+        Ok(out)
+    }
+
+    /// Writes the model to `path` atomically (a temporary file renamed over
+    /// it), so a crash never leaves a half-written model behind.
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let io = |source| ModelError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let bytes = self.to_bytes()?;
+        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(&bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(e)
+        })
+    }
+
+    /// Reads and validates a model file.
+    pub fn load(path: &Path) -> Result<Model, ModelError> {
+        let name = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        Model::from_bytes(&bytes, &name)
+    }
+
+    /// Parses and validates model bytes; `name` labels errors.
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Model, ModelError> {
+        let path = name.to_string();
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(ModelError::NotAModel { path });
+        }
+        if bytes.len() < HEADER {
+            return Err(ModelError::Truncated {
+                path,
+                found: bytes.len() as u64,
+                expected: HEADER as u64 + 8,
+            });
+        }
+        let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+        if version > FORMAT_VERSION {
+            return Err(ModelError::NewerFormat { path, found: version });
+        }
+        if version == 0 {
+            return Err(ModelError::Corrupt {
+                path,
+                reason: "format version 0".into(),
+            });
+        }
+        let mut len8 = [0u8; 8];
+        len8.copy_from_slice(&bytes[12..20]);
+        let len = u64::from_le_bytes(len8);
+        let expected = (HEADER as u64).saturating_add(len).saturating_add(8);
+        if (bytes.len() as u64) < expected {
+            return Err(ModelError::Truncated {
+                path,
+                found: bytes.len() as u64,
+                expected,
+            });
+        }
+        if (bytes.len() as u64) > expected {
+            return Err(ModelError::Corrupt {
+                path,
+                reason: format!("{} bytes after the end of the model", bytes.len() as u64 - expected),
+            });
+        }
+        let payload = &bytes[HEADER..HEADER + len as usize];
+        let mut sum8 = [0u8; 8];
+        sum8.copy_from_slice(&bytes[HEADER + len as usize..]);
+        if u64::from_le_bytes(sum8) != fnv1a64(payload) {
+            return Err(ModelError::Corrupt {
+                path,
+                reason: "checksum mismatch".into(),
+            });
+        }
+        let model: Model = postcard::from_bytes(payload).map_err(|e| ModelError::Corrupt {
+            path: path.clone(),
+            reason: format!("cannot decode: {e}"),
+        })?;
+        model
+            .validate()
+            .map_err(|reason| ModelError::Invalid { path, reason })?;
+        Ok(model)
+    }
+
+    /// FNV-1a of the model's file bytes (hex): tells served models apart.
+    pub fn fingerprint(&self) -> Result<String, ModelError> {
+        Ok(format!("{:016x}", fnv1a64(&self.to_bytes()?)))
+    }
+
+    /// Checks that every part agrees with every other.
+    pub fn validate(&self) -> Result<(), String> {
+        let p = &self.policy;
+        let params = &self.info.params;
+        if p.state_dim == 0 {
+            return Err("state dimension 0".into());
+        }
+        let n = p.action_names.len();
+        if n == 0 {
+            return Err("no action".into());
+        }
+        if p.algorithm != params.algo {
+            return Err("the policy's algorithm differs from the training settings".into());
+        }
+        let grid_ok = match p.algorithm {
+            Algorithm::Ftq => p.grid == crate::fitted_q::FTQ_GRID,
+            Algorithm::Bftq => {
+                params.budget_steps >= 2
+                    && params.budget_max.is_finite()
+                    && params.budget_max > 0.0
+                    && p.grid == budget_grid(params.budget_max, params.budget_steps)
+            }
+        };
+        if !grid_ok {
+            return Err("the budget grid disagrees with the training settings".into());
+        }
+        if !p.lambda.is_finite() {
+            return Err("λ is not finite".into());
+        }
+        p.q.validate(p.state_dim, n, p.grid.len())?;
+        match (p.algorithm, &p.pi_b) {
+            (Algorithm::Bftq, Some(pi_b)) => pi_b.validate(p.state_dim, p.grid.len(), PolicyTargets::width(n)),
+            (Algorithm::Ftq, None) => Ok(()),
+            (Algorithm::Bftq, None) => Err("a BFTQ model without its π and b".into()),
+            (Algorithm::Ftq, Some(_)) => Err("an FTQ model with a π and b".into()),
+        }
+    }
+}

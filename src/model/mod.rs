@@ -1,0 +1,23 @@
+//! The model file: one versioned, self-describing, checksummed artifact.
+//!
+//! Layout (all integers little-endian):
+//!
+//! | bytes | what |
+//! |---|---|
+//! | 8 | magic `BFTQMODL` |
+//! | 4 | format version (u32) |
+//! | 8 | payload length (u64) |
+//! | n | payload: the [`Model`] in postcard |
+//! | 8 | FNV-1a 64 of the payload |
+//!
+//! Loading checks each in turn and then every part of the model (shapes,
+//! tree structure, grid, names), so a truncated, corrupt, foreign or
+//! newer-format file is refused with a message saying which, and a model is
+//! never half-loaded.
+
+mod file;
+
+pub use file::{FORMAT_VERSION, Model, ModelError, TrainingInfo};
+
+#[cfg(test)]
+mod tests;

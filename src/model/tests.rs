@@ -1,0 +1,69 @@
+use super::*;
+use crate::fitted_q::tests::{fig3_batch, policy_of};
+use crate::params::TrainParams;
+
+fn model() -> Model {
+    let batch = fig3_batch();
+    let params = TrainParams {
+        budget_max: 5.0,
+        ..TrainParams::default()
+    };
+    let policy = policy_of(&batch, params.clone());
+    Model {
+        info: TrainingInfo {
+            bftq_version: env!("CARGO_PKG_VERSION").into(),
+            params,
+            data_fingerprint: format!("{:016x}", batch.fingerprint()),
+            data_summary: batch.summary(),
+            report: Default::default(),
+        },
+        policy,
+    }
+}
+
+#[test]
+fn round_trip_through_a_file() {
+    let m = model();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("m.bftq");
+    m.save(&path).expect("saves");
+    let back = Model::load(&path).expect("loads");
+    assert_eq!(back, m);
+    assert_eq!(back.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+}
+
+#[test]
+fn damaged_files_are_refused_with_the_reason() {
+    let bytes = model().to_bytes().expect("encodes");
+    let err = |b: &[u8]| Model::from_bytes(b, "m").expect_err("refused");
+    assert!(matches!(err(b"hello world, not a model"), ModelError::NotAModel { .. }));
+    assert!(matches!(err(&bytes[..bytes.len() - 1]), ModelError::Truncated { .. }));
+    assert!(matches!(err(&bytes[..10]), ModelError::Truncated { .. }));
+    let mut newer = bytes.clone();
+    newer[8..12].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
+    let e = err(&newer);
+    assert!(matches!(e, ModelError::NewerFormat { found, .. } if found == FORMAT_VERSION + 1));
+    assert!(e.to_string().contains("newer"), "{e}");
+    let mut flipped = bytes.clone();
+    let mid = bytes.len() / 2;
+    flipped[mid] ^= 0x40;
+    let e = err(&flipped);
+    assert!(matches!(e, ModelError::Corrupt { .. }), "{e}");
+    assert!(e.to_string().contains("checksum"), "{e}");
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(err(&longer), ModelError::Corrupt { .. }));
+}
+
+#[test]
+fn inconsistent_models_are_refused() {
+    let mut m = model();
+    m.policy.action_names.push("extra".into());
+    let bytes = m.to_bytes().expect("encodes");
+    let e = Model::from_bytes(&bytes, "m").expect_err("refused");
+    assert!(matches!(e, ModelError::Invalid { .. }), "{e}");
+    let mut m = model();
+    m.info.params.budget_steps = 11;
+    let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
+    assert!(e.to_string().contains("grid"), "{e}");
+}

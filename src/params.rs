@@ -1,0 +1,259 @@
+//! Training hyperparameters, checked once into valid types.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::regressor::{ForestParams, ValidForestParams};
+
+/// A hyperparameter outside its range.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[error("invalid {name}: expected {expected}, found {found}")]
+pub struct ParamsError {
+    pub name: &'static str,
+    pub expected: &'static str,
+    pub found: String,
+}
+
+impl ParamsError {
+    pub(crate) fn new(name: &'static str, expected: &'static str, found: impl std::fmt::Display) -> Self {
+        ParamsError {
+            name,
+            expected,
+            found: found.to_string(),
+        }
+    }
+}
+
+/// The training algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    /// Budgeted Fitted-Q (paper §4): one model for every budget.
+    Bftq,
+    /// Fitted-Q on the penalised reward `r - λ c` (paper §3), greedy.
+    Ftq,
+}
+
+/// How the budget reaches the Q-function regressors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BudgetMode {
+    /// The paper's: β is an input feature and every transition is duplicated
+    /// over the budget grid.
+    Feature,
+    /// β is an output axis: one multi-output model per action maps a state to
+    /// (Q_r, Q_c) at every grid budget.
+    Axis,
+}
+
+macro_rules! kebab_enum_str {
+    ($t:ty, $($v:ident => $s:literal),+) => {
+        impl std::str::FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($s => Ok(<$t>::$v),)+
+                    _ => Err(format!("unknown value {s:?}: expected one of {}", [$($s),+].join(", "))),
+                }
+            }
+        }
+        impl std::fmt::Display for $t {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(match self { $(<$t>::$v => $s,)+ })
+            }
+        }
+    };
+}
+kebab_enum_str!(Algorithm, Bftq => "bftq", Ftq => "ftq");
+kebab_enum_str!(BudgetMode, Feature => "feature", Axis => "axis");
+
+/// Everything a training run takes, as a user gives it (flags or a JSON
+/// config file with these keys).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainParams {
+    pub algo: Algorithm,
+    /// FTQ penalty on the cost.
+    pub lambda: f64,
+    /// Reward discount.
+    pub gamma: f64,
+    /// Cost discount.
+    pub gamma_c: f64,
+    /// Top of the budget grid.
+    pub budget_max: f64,
+    /// Grid points from 0 to `budget_max`, both included.
+    pub budget_steps: usize,
+    /// Iteration cap.
+    pub iterations: usize,
+    /// Stop when the RMS change of the targets falls below this.
+    pub tolerance: f64,
+    pub budget_mode: BudgetMode,
+    pub regressor: ForestParams,
+    pub seed: u64,
+    /// Number of actions (default: the largest index in the batch + 1).
+    pub actions: Option<usize>,
+    /// Names of the actions (default `a0`, `a1`, ...).
+    pub action_names: Option<Vec<String>>,
+}
+
+impl Default for TrainParams {
+    fn default() -> Self {
+        TrainParams {
+            algo: Algorithm::Bftq,
+            lambda: 0.0,
+            gamma: 1.0,
+            gamma_c: 1.0,
+            budget_max: 1.0,
+            budget_steps: 21,
+            iterations: 15,
+            tolerance: 1e-4,
+            budget_mode: BudgetMode::Axis,
+            regressor: ForestParams::default(),
+            seed: 0,
+            actions: None,
+            action_names: None,
+        }
+    }
+}
+
+/// [`TrainParams`] that passed [`TrainParams::check`], with the budget grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidTrainParams {
+    params: TrainParams,
+    forest: ValidForestParams,
+    grid: Vec<f64>,
+}
+
+fn finite_in(name: &'static str, v: f64, lo: f64, hi: f64, expected: &'static str) -> Result<(), ParamsError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ParamsError::new(name, expected, v))
+    }
+}
+
+impl TrainParams {
+    /// Checks every setting once; training never re-checks.
+    pub fn check(self) -> Result<ValidTrainParams, ParamsError> {
+        finite_in("lambda", self.lambda, 0.0, f64::MAX, "a finite number >= 0")?;
+        finite_in("gamma", self.gamma, 0.0, 1.0, "a number in [0, 1]")?;
+        finite_in("gamma_c", self.gamma_c, 0.0, 1.0, "a number in [0, 1]")?;
+        if !(self.budget_max.is_finite() && self.budget_max > 0.0) {
+            return Err(ParamsError::new("budget_max", "a finite number > 0", self.budget_max));
+        }
+        if !(2..=1001).contains(&self.budget_steps) {
+            return Err(ParamsError::new(
+                "budget_steps",
+                "an integer in 2..=1001",
+                self.budget_steps,
+            ));
+        }
+        if !(1..=10_000).contains(&self.iterations) {
+            return Err(ParamsError::new(
+                "iterations",
+                "an integer in 1..=10000",
+                self.iterations,
+            ));
+        }
+        finite_in("tolerance", self.tolerance, 0.0, f64::MAX, "a finite number >= 0")?;
+        if let Some(a) = self.actions {
+            if !(1..=1000).contains(&a) {
+                return Err(ParamsError::new("actions", "an integer in 1..=1000", a));
+            }
+        }
+        if let Some(names) = &self.action_names {
+            if names.iter().any(|n| n.trim().is_empty()) {
+                return Err(ParamsError::new("action_names", "non-empty names", names.join(",")));
+            }
+            let mut sorted = names.clone();
+            sorted.sort();
+            sorted.dedup();
+            if sorted.len() != names.len() {
+                return Err(ParamsError::new("action_names", "distinct names", names.join(",")));
+            }
+            if let Some(a) = self.actions {
+                if a != names.len() {
+                    return Err(ParamsError::new("action_names", "one name per action", names.join(",")));
+                }
+            }
+        }
+        let forest = self.regressor.check()?;
+        let grid = budget_grid(self.budget_max, self.budget_steps);
+        Ok(ValidTrainParams {
+            params: self,
+            forest,
+            grid,
+        })
+    }
+}
+
+/// `steps` budgets evenly spaced from 0 to `max`, both included exactly.
+pub fn budget_grid(max: f64, steps: usize) -> Vec<f64> {
+    let last = (steps - 1) as f64;
+    (0..steps).map(|k| max * k as f64 / last).collect()
+}
+
+impl ValidTrainParams {
+    /// The checked settings.
+    pub fn get(&self) -> &TrainParams {
+        &self.params
+    }
+
+    /// The checked regressor settings.
+    pub fn forest(&self) -> &ValidForestParams {
+        &self.forest
+    }
+
+    /// The budget grid, shared by training and SOLVE.
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_hits_its_ends_exactly() {
+        let g = budget_grid(5.0, 21);
+        assert_eq!((g[0], g[6], g[10], g[20]), (0.0, 1.5, 2.5, 5.0));
+        assert_eq!(budget_grid(1.0, 21)[5], 0.25);
+    }
+
+    #[test]
+    fn bad_values_name_the_parameter() {
+        let e = TrainParams {
+            gamma: 1.5,
+            ..Default::default()
+        }
+        .check()
+        .expect_err("gamma");
+        assert_eq!(e.name, "gamma");
+        let e = TrainParams {
+            budget_steps: 1,
+            ..Default::default()
+        }
+        .check()
+        .expect_err("steps");
+        assert_eq!(e.name, "budget_steps");
+        let e = TrainParams {
+            budget_max: f64::NAN,
+            ..Default::default()
+        }
+        .check()
+        .expect_err("nan");
+        assert_eq!(e.name, "budget_max");
+        assert!(TrainParams::default().check().is_ok());
+    }
+
+    #[test]
+    fn config_json_uses_the_flag_names() {
+        let p: TrainParams =
+            serde_json::from_str(r#"{"algo": "ftq", "lambda": 5, "gamma_c": 0.9, "regressor": {"kind": "tree"}}"#)
+                .expect("parses");
+        assert_eq!((p.algo, p.lambda, p.gamma_c), (Algorithm::Ftq, 5.0, 0.9));
+        assert_eq!(p.regressor.kind, crate::regressor::RegressorKind::Tree);
+        assert!(serde_json::from_str::<TrainParams>(r#"{"lamda": 5}"#).is_err());
+    }
+}

@@ -1,0 +1,279 @@
+//! Acting: from a state and a budget to a [`Decision`].
+
+use serde::{Deserialize, Serialize};
+
+use super::{Decision, PolicyError};
+use crate::fitted_q::{BudgetModel, PolicyTargets, QFunctions, QScratch, greedy, hull_points};
+use crate::hull::{Feasibility, Hull, Mixture};
+use crate::params::Algorithm;
+use crate::rng::Rng;
+
+/// How a BFTQ policy decides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The fitted π and b: no optimisation at run time.
+    #[default]
+    Fitted,
+    /// Exact SOLVE on the fitted Q-functions at each call.
+    Hull,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fitted" => Ok(Mode::Fitted),
+            "hull" => Ok(Mode::Hull),
+            _ => Err(format!("unknown mode {s:?}: expected fitted or hull")),
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Mode::Fitted => "fitted",
+            Mode::Hull => "hull",
+        })
+    }
+}
+
+/// A trained policy: Q-functions, and for BFTQ the fitted π and b.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BudgetedPolicy {
+    pub(crate) algorithm: Algorithm,
+    pub(crate) state_dim: usize,
+    pub(crate) action_names: Vec<String>,
+    /// The Q-functions' budget grid (a single 0 for FTQ).
+    pub(crate) grid: Vec<f64>,
+    pub(crate) lambda: f64,
+    pub(crate) q: QFunctions,
+    pub(crate) pi_b: Option<BudgetModel>,
+}
+
+/// A probability below this is treated as "not played" when recovering a
+/// budget from the π/b model's probability-weighted budget.
+const TINY: f64 = 1e-9;
+
+impl BudgetedPolicy {
+    /// Assembles a policy; [`crate::model`] checks the parts of a loaded one.
+    pub fn new(
+        algorithm: Algorithm,
+        state_dim: usize,
+        action_names: Vec<String>,
+        grid: Vec<f64>,
+        lambda: f64,
+        q: QFunctions,
+        pi_b: Option<BudgetModel>,
+    ) -> Self {
+        BudgetedPolicy {
+            algorithm,
+            state_dim,
+            action_names,
+            grid,
+            lambda,
+            q,
+            pi_b,
+        }
+    }
+
+    /// The algorithm that trained it.
+    pub fn algorithm(&self) -> Algorithm {
+        self.algorithm
+    }
+
+    /// State dimension.
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// Action names, by index.
+    pub fn action_names(&self) -> &[String] {
+        &self.action_names
+    }
+
+    /// Number of actions.
+    pub fn n_actions(&self) -> usize {
+        self.action_names.len()
+    }
+
+    /// The budget grid.
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+
+    /// The largest budget the policy distinguishes (larger ones are clamped).
+    pub fn budget_max(&self) -> f64 {
+        self.grid.last().copied().unwrap_or(0.0)
+    }
+
+    /// Checks a request's state and budget.
+    pub fn check(&self, state: &[f64], budget: f64) -> Result<(), PolicyError> {
+        if state.len() != self.state_dim {
+            return Err(PolicyError::StateLength {
+                expected: self.state_dim,
+                found: state.len(),
+            });
+        }
+        if let Some((index, &value)) = state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(PolicyError::StateNotFinite { index, value });
+        }
+        if !(budget.is_finite() && budget >= 0.0) {
+            return Err(PolicyError::Budget(budget));
+        }
+        Ok(())
+    }
+
+    /// Decides at `state` with `budget`, drawing the action from `rng`.
+    pub fn act(&self, state: &[f64], budget: f64, mode: Mode, rng: &mut Rng) -> Result<Decision, PolicyError> {
+        self.check(state, budget)?;
+        let mut q_block = Vec::new();
+        self.q.predict(
+            state,
+            self.state_dim,
+            &self.grid,
+            &mut q_block,
+            &mut QScratch::default(),
+        );
+        if self.algorithm == Algorithm::Ftq {
+            return Ok(self.greedy_decision(&q_block, budget));
+        }
+        let clamped = budget > self.budget_max();
+        let beta = budget.min(self.budget_max());
+        let mut points = Vec::new();
+        hull_points(&q_block, &self.grid, &mut points);
+        let hull = Hull::build(&mut points);
+        let mixture = hull.solve(beta);
+        let infeasible = mixture.feasibility == Feasibility::Infeasible;
+        let mut d = match (&self.pi_b, mode, infeasible) {
+            (Some(pi_b), Mode::Fitted, false) => self.fitted_decision(pi_b, state, &q_block, beta, rng),
+            _ => self.hull_decision(&mixture, beta, mode, rng),
+        };
+        d.infeasible = infeasible;
+        d.budget_clamped = clamped;
+        Ok(d)
+    }
+
+    fn decision(
+        &self,
+        action: usize,
+        probabilities: Vec<f64>,
+        next_budgets: Vec<f64>,
+        budget: f64,
+        mode: &str,
+    ) -> Decision {
+        Decision {
+            action,
+            action_name: self.action_names[action].clone(),
+            next_budget: next_budgets[action],
+            probabilities,
+            next_budgets,
+            expected_reward: 0.0,
+            expected_cost: 0.0,
+            infeasible: false,
+            budget_clamped: false,
+            budget_used: budget,
+            mode: mode.to_string(),
+        }
+    }
+
+    fn greedy_decision(&self, q_block: &[f64], budget: f64) -> Decision {
+        let a = greedy(q_block, self.lambda);
+        let mut p = vec![0.0; self.n_actions()];
+        p[a] = 1.0;
+        let mut d = self.decision(a, p, vec![budget; self.n_actions()], budget, "greedy");
+        d.expected_reward = q_block[2 * a];
+        d.expected_cost = q_block[2 * a + 1];
+        d
+    }
+
+    /// Exact SOLVE: sample an end of the mixture, pass that end's budget.
+    fn hull_decision(&self, m: &Mixture, beta: f64, mode: Mode, rng: &mut Rng) -> Decision {
+        let n = self.n_actions();
+        let (mut p, mut mass) = (vec![0.0; n], vec![0.0; n]);
+        for (end, prob) in m.ends() {
+            p[end.action] += prob;
+            mass[end.action] += prob * end.budget;
+        }
+        let ends = m.ends();
+        let end = ends[rng.categorical(&[ends[0].1, ends[1].1])].0;
+        let mut next = budgets_from_mass(&p, &mass, beta);
+        next[end.action] = end.budget;
+        let mut d = self.decision(end.action, p, next, beta, &mode.to_string());
+        d.expected_reward = m.q_r();
+        d.expected_cost = m.q_c();
+        d
+    }
+
+    /// π and b read at the two grid budgets around `beta`, mixed linearly:
+    /// a mixture of the two grid solutions, whose expected cost is the same
+    /// mix of theirs.
+    fn fitted_decision(
+        &self,
+        pi_b: &BudgetModel,
+        state: &[f64],
+        q_block: &[f64],
+        beta: f64,
+        rng: &mut Rng,
+    ) -> Decision {
+        let n = self.n_actions();
+        let width = PolicyTargets::width(n);
+        let mut out = vec![0.0; self.grid.len() * width];
+        pi_b.predict_grid(state, &self.grid, &mut out, &mut Vec::new());
+        let (j, w) = self.bracket(beta);
+        let (lo, hi) = (&out[j * width..(j + 1) * width], &out[(j + 1) * width..(j + 2) * width]);
+        let mix = |i: usize| ((1.0 - w) * lo[i] + w * hi[i]).max(0.0);
+        let mut p: Vec<f64> = (0..n).map(mix).collect();
+        let mass: Vec<f64> = (n..2 * n).map(mix).collect();
+        let total: f64 = p.iter().sum();
+        if total > TINY {
+            p.iter_mut().for_each(|x| *x /= total);
+        } else {
+            p.iter_mut().for_each(|x| *x = 1.0 / n as f64);
+        }
+        let next: Vec<f64> = budgets_from_mass(&p, &mass, beta)
+            .into_iter()
+            .map(|b| b.clamp(0.0, self.budget_max()))
+            .collect();
+        let action = rng.categorical(&p);
+        let (mut r, mut c) = (0.0, 0.0);
+        for a in 0..n {
+            let (qr, qc) = self.q_at(q_block, a, next[a]);
+            r += p[a] * qr;
+            c += p[a] * qc;
+        }
+        let mut d = self.decision(action, p, next, beta, "fitted");
+        d.expected_reward = r;
+        d.expected_cost = c;
+        d
+    }
+
+    /// The grid interval holding `beta`: index `j` and weight `w` of `j + 1`.
+    fn bracket(&self, beta: f64) -> (usize, f64) {
+        let k = self.grid.len();
+        let j = self.grid.partition_point(|g| *g <= beta).clamp(1, k - 1) - 1;
+        let w = ((beta - self.grid[j]) / (self.grid[j + 1] - self.grid[j])).clamp(0.0, 1.0);
+        (j, w)
+    }
+
+    /// (Q_r, Q_c) of `action` at `budget`, linear between grid budgets.
+    fn q_at(&self, q_block: &[f64], action: usize, budget: f64) -> (f64, f64) {
+        let k = self.grid.len();
+        let (j, w) = self.bracket(budget);
+        let at = |j: usize, o: usize| q_block[(action * k + j) * 2 + o];
+        (
+            (1.0 - w) * at(j, 0) + w * at(j + 1, 0),
+            (1.0 - w) * at(j, 1) + w * at(j + 1, 1),
+        )
+    }
+}
+
+/// Budgets per action from probabilities and probability-weighted budgets;
+/// actions not played pass `current`.
+fn budgets_from_mass(p: &[f64], mass: &[f64], current: f64) -> Vec<f64> {
+    p.iter()
+        .zip(mass)
+        .map(|(&p, &m)| if p > TINY { m / p } else { current })
+        .collect()
+}

@@ -1,0 +1,97 @@
+use super::*;
+use crate::fitted_q::tests::{fig1_batch, fig3_batch, one_hot, policy_of};
+use crate::params::TrainParams;
+use crate::regressor::{ForestParams, RegressorKind};
+use crate::rng::Rng;
+
+fn exact(budget_max: f64) -> TrainParams {
+    TrainParams {
+        budget_max,
+        tolerance: 0.0,
+        regressor: ForestParams {
+            kind: RegressorKind::Tree,
+            min_leaf: 1,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    }
+}
+
+#[test]
+fn bad_requests_are_refused_with_the_reason() {
+    let p = policy_of(&fig1_batch(), exact(1.0));
+    let mut rng = Rng::new(0);
+    assert_eq!(
+        p.act(&[1.0, 2.0], 0.5, Mode::Fitted, &mut rng),
+        Err(PolicyError::StateLength { expected: 1, found: 2 })
+    );
+    assert!(matches!(
+        p.act(&[f64::NAN], 0.5, Mode::Hull, &mut rng),
+        Err(PolicyError::StateNotFinite { index: 0, .. })
+    ));
+    assert_eq!(
+        p.act(&[1.0], -0.1, Mode::Hull, &mut rng),
+        Err(PolicyError::Budget(-0.1))
+    );
+    assert!(p.act(&[1.0], f64::INFINITY, Mode::Hull, &mut rng).is_err());
+}
+
+#[test]
+fn budgets_above_the_grid_are_clamped_and_said_so() {
+    let p = policy_of(&fig1_batch(), exact(1.0));
+    let d = p.act(&[1.0], 7.0, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    assert!(d.budget_clamped);
+    assert_eq!(d.budget_used, 1.0);
+    assert_eq!(d.action, 1);
+    let d = p.act(&[1.0], 1.0, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    assert!(!d.budget_clamped);
+}
+
+#[test]
+fn sampling_follows_the_probabilities_and_the_seed() {
+    let p = policy_of(&fig1_batch(), exact(1.0));
+    let draws = |seed| -> Vec<usize> {
+        let mut rng = Rng::new(seed);
+        (0..2000)
+            .map(|_| p.act(&[1.0], 0.3, Mode::Hull, &mut rng).expect("acts").action)
+            .collect()
+    };
+    let a = draws(5);
+    assert_eq!(a, draws(5));
+    assert_ne!(a, draws(6));
+    let risky = a.iter().filter(|x| **x == 1).count() as f64 / a.len() as f64;
+    assert!((risky - 0.3).abs() < 0.03, "{risky}");
+}
+
+#[test]
+fn the_next_budget_is_the_sampled_ends_budget() {
+    // At s0 with β = 2.5 the mixture is a0 (budget 0 at s1, cost 2) and a1
+    // with budget 2 at s2 (cost 3): each draw passes its own end's budget.
+    let p = policy_of(&fig3_batch(), exact(5.0));
+    let mut rng = Rng::new(3);
+    for _ in 0..50 {
+        let d = p.act(&one_hot(0, 3), 2.5, Mode::Hull, &mut rng).expect("acts");
+        assert_eq!(d.next_budget, d.next_budgets[d.action]);
+        let want = if d.action == 1 { 2.0 } else { 0.0 };
+        assert!((d.next_budget - want).abs() < 1e-9, "{d:?}");
+        assert!((d.probabilities.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn infeasible_budgets_play_the_safest_action() {
+    let p = policy_of(&fig3_batch(), exact(5.0));
+    let d = p
+        .act(&one_hot(0, 3), 0.2, Mode::Fitted, &mut Rng::new(0))
+        .expect("acts");
+    assert!(d.infeasible);
+    // The cheapest point at s0: a1 with budget 0, cost 1.
+    assert_eq!((d.action, d.expected_cost), (1, 1.0));
+}
+
+#[test]
+fn policies_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<BudgetedPolicy>();
+    check::<Decision>();
+}

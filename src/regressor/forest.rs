@@ -1,0 +1,152 @@
+//! Tree ensembles: fitting in parallel, predicting many rows at once.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::tree::{FitInput, Splitter};
+use super::{RegressorKind, Rows, Tree, ValidForestParams};
+use crate::rng::Rng;
+
+/// A fitted model mapping rows of `n_features` values to `n_outputs` values.
+pub trait Regressor: Send + Sync {
+    /// Input width.
+    fn n_features(&self) -> usize;
+    /// Output width.
+    fn n_outputs(&self) -> usize;
+    /// Predicts every row of `x` (row-major, `n_features` wide) into `out`
+    /// (row-major, `n_outputs` wide), overwriting it. No allocation per row.
+    fn predict_into(&self, x: &[f64], out: &mut [f64]);
+}
+
+/// An average of regression trees (a single CART tree is a forest of one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Forest {
+    n_features: usize,
+    n_outputs: usize,
+    trees: Vec<Tree>,
+}
+
+/// Rows per parallel prediction task: large enough to amortise scheduling.
+const PREDICT_CHUNK: usize = 512;
+
+impl ValidForestParams {
+    /// Fits on rows `x` with targets `y` (as many rows). Tree `t` draws from
+    /// `Rng::stream(seed, t)` and trees are averaged in index order, so the
+    /// result is bit-for-bit the same whatever the number of threads.
+    ///
+    /// `x` and `y` must have as many rows, at least one; the trainers
+    /// guarantee it.
+    pub fn fit(&self, x: Rows<'_>, y: Rows<'_>, seed: u64) -> Forest {
+        debug_assert_eq!(x.len(), y.len());
+        debug_assert!(!x.is_empty());
+        let p = self.get();
+        let weights = output_weights(y);
+        let input = FitInput {
+            x,
+            y,
+            weights: &weights,
+            min_leaf: p.min_leaf,
+            max_depth: p.max_depth,
+            splitter: match p.kind {
+                RegressorKind::Tree => Splitter::Best,
+                RegressorKind::ExtraTrees => Splitter::Random {
+                    candidates: p.candidates,
+                },
+            },
+        };
+        let trees = (0..p.trees as u64)
+            .into_par_iter()
+            .map(|t| Tree::fit(&input, &mut Rng::stream(seed, t)))
+            .collect();
+        Forest {
+            n_features: x.cols,
+            n_outputs: y.cols,
+            trees,
+        }
+    }
+}
+
+/// Each output weighs 1 / its variance in the split score, so that outputs
+/// on different scales (a reward of 10, a cost of 1) count alike. Constant
+/// outputs weigh 1 (they never favour a split anyway).
+fn output_weights(y: Rows<'_>) -> Vec<f64> {
+    let n = y.len() as f64;
+    let m = y.cols;
+    let mut mean = vec![0.0; m];
+    for i in 0..y.len() {
+        mean.iter_mut().zip(y.row(i)).for_each(|(a, v)| *a += v / n);
+    }
+    let mut var = vec![0.0; m];
+    for i in 0..y.len() {
+        for (j, v) in y.row(i).iter().enumerate() {
+            var[j] += (v - mean[j]) * (v - mean[j]) / n;
+        }
+    }
+    var.into_iter().map(|v| if v > 1e-12 { 1.0 / v } else { 1.0 }).collect()
+}
+
+impl Forest {
+    /// The trees.
+    pub fn trees(&self) -> &[Tree] {
+        &self.trees
+    }
+
+    /// Predicts one row into `out` (`n_outputs` long).
+    pub fn predict_row(&self, x: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for t in &self.trees {
+            t.add_into(x, out);
+        }
+        let inv = 1.0 / self.trees.len() as f64;
+        out.iter_mut().for_each(|o| *o *= inv);
+    }
+
+    fn predict_chunk(&self, x: &[f64], out: &mut [f64]) {
+        let (d, m) = (self.n_features, self.n_outputs);
+        out.iter_mut().for_each(|o| *o = 0.0);
+        // Tree-major: one tree's nodes stay in cache across the chunk's rows.
+        for t in &self.trees {
+            for (xr, or) in x.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
+                t.add_into(xr, or);
+            }
+        }
+        let inv = 1.0 / self.trees.len() as f64;
+        out.iter_mut().for_each(|o| *o *= inv);
+    }
+
+    /// Checks a forest read from a file against the widths it must have.
+    pub(crate) fn validate(&self, n_features: usize, n_outputs: usize) -> Result<(), String> {
+        if self.n_features != n_features || self.n_outputs != n_outputs {
+            return Err(format!(
+                "a regressor maps {} inputs to {} outputs, expected {n_features} to {n_outputs}",
+                self.n_features, self.n_outputs
+            ));
+        }
+        if self.trees.is_empty() {
+            return Err("a regressor has no tree".into());
+        }
+        self.trees.iter().try_for_each(|t| t.validate(n_features, n_outputs))
+    }
+}
+
+impl Regressor for Forest {
+    fn n_features(&self) -> usize {
+        self.n_features
+    }
+
+    fn n_outputs(&self) -> usize {
+        self.n_outputs
+    }
+
+    fn predict_into(&self, x: &[f64], out: &mut [f64]) {
+        let (d, m) = (self.n_features, self.n_outputs);
+        debug_assert_eq!(x.len() / d * m, out.len());
+        if x.len() / d <= PREDICT_CHUNK {
+            self.predict_chunk(x, out);
+            return;
+        }
+        x.par_chunks(PREDICT_CHUNK * d)
+            .zip(out.par_chunks_mut(PREDICT_CHUNK * m))
+            .for_each(|(xc, oc)| self.predict_chunk(xc, oc));
+    }
+}

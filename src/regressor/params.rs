@@ -1,0 +1,99 @@
+//! Regressor hyperparameters, checked once.
+
+use serde::{Deserialize, Serialize};
+
+use crate::params::ParamsError;
+
+/// Which tree learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RegressorKind {
+    /// One CART tree: exact best split over every feature (variance reduction).
+    Tree,
+    /// Extremely randomised trees (Geurts et al. 2006), the regressor of
+    /// Ernst et al. 2005 for fitted-Q: random thresholds, best of several
+    /// candidate splits per node, trees averaged.
+    ExtraTrees,
+}
+
+impl std::str::FromStr for RegressorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tree" => Ok(RegressorKind::Tree),
+            "extra-trees" => Ok(RegressorKind::ExtraTrees),
+            _ => Err(format!("unknown regressor {s:?}: expected tree or extra-trees")),
+        }
+    }
+}
+
+impl std::fmt::Display for RegressorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RegressorKind::Tree => "tree",
+            RegressorKind::ExtraTrees => "extra-trees",
+        })
+    }
+}
+
+/// Settings of a tree ensemble, as a user gives them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ForestParams {
+    pub kind: RegressorKind,
+    /// Number of trees (forced to 1 for `tree`).
+    pub trees: usize,
+    /// Minimum number of samples in a leaf.
+    pub min_leaf: usize,
+    /// Maximum depth (0 = unlimited).
+    pub max_depth: usize,
+    /// Candidate splits per node for extra-trees (0 = one per feature).
+    pub candidates: usize,
+}
+
+impl Default for ForestParams {
+    fn default() -> Self {
+        ForestParams {
+            kind: RegressorKind::ExtraTrees,
+            trees: 30,
+            min_leaf: 5,
+            max_depth: 0,
+            candidates: 0,
+        }
+    }
+}
+
+/// [`ForestParams`] that passed [`ForestParams::check`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidForestParams(pub(crate) ForestParams);
+
+impl ForestParams {
+    /// Checks the settings once, so that fitting never has to.
+    pub fn check(self) -> Result<ValidForestParams, ParamsError> {
+        if self.trees == 0 || self.trees > 10_000 {
+            return Err(ParamsError::new("trees", "an integer in 1..=10000", self.trees));
+        }
+        if self.min_leaf == 0 {
+            return Err(ParamsError::new("min_leaf", "an integer >= 1", self.min_leaf));
+        }
+        if self.candidates > 1_000 {
+            return Err(ParamsError::new(
+                "candidates",
+                "an integer in 0..=1000",
+                self.candidates,
+            ));
+        }
+        let mut p = self;
+        if p.kind == RegressorKind::Tree {
+            p.trees = 1;
+        }
+        Ok(ValidForestParams(p))
+    }
+}
+
+impl ValidForestParams {
+    /// The checked settings.
+    pub fn get(&self) -> &ForestParams {
+        &self.0
+    }
+}

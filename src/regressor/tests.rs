@@ -1,0 +1,139 @@
+use super::*;
+use crate::rng::Rng;
+
+fn tree_params(min_leaf: usize) -> ValidForestParams {
+    ForestParams {
+        kind: RegressorKind::Tree,
+        trees: 1,
+        min_leaf,
+        max_depth: 0,
+        candidates: 0,
+    }
+    .check()
+    .expect("valid")
+}
+
+fn predict(f: &Forest, x: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; x.len() / f.n_features() * f.n_outputs()];
+    f.predict_into(x, &mut out);
+    out
+}
+
+#[test]
+fn a_single_tree_with_leaf_one_interpolates_exactly() {
+    // Three one-hot states, two outputs: the tree must reproduce each row.
+    let x = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let y = [10.0, 2.0, 5.0, 5.0, 9.0, 0.0];
+    let f = tree_params(1).fit(Rows::new(&x, 3), Rows::new(&y, 2), 0);
+    assert_eq!(predict(&f, &x), y.to_vec());
+    // Constant targets give a single leaf.
+    let f = tree_params(1).fit(Rows::new(&x, 3), Rows::new(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 2), 0);
+    assert_eq!(f.trees()[0].node_count(), 1);
+}
+
+#[test]
+fn cart_finds_the_variance_reducing_threshold() {
+    // y = 0 for x < 0.5, y = 1 above; the exact split lies halfway between 0.4 and 0.6.
+    let x = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+    let y = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0];
+    let f = tree_params(1).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(f.trees()[0].node_count(), 3);
+    assert_eq!(predict(&f, &[0.49, 0.51]), vec![0.0, 1.0]);
+}
+
+#[test]
+fn min_leaf_bounds_leaf_sizes() {
+    let x: Vec<f64> = (0..10).map(|i| i as f64).collect();
+    let y: Vec<f64> = (0..10).map(|i| (i * i) as f64).collect();
+    let f = tree_params(5).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(f.trees()[0].node_count(), 3);
+    // Leaves are the means of 0..5 and 5..10.
+    assert_eq!(predict(&f, &[0.0, 9.0]), vec![6.0, 51.0]);
+}
+
+fn smooth_problem(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = Rng::new(seed);
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for _ in 0..n {
+        let (a, b) = (rng.uniform(), rng.uniform());
+        x.extend([a, b]);
+        y.extend([(3.0 * a).sin() + b, a * b]);
+    }
+    (x, y)
+}
+
+fn extra(trees: usize) -> ValidForestParams {
+    ForestParams {
+        kind: RegressorKind::ExtraTrees,
+        trees,
+        min_leaf: 2,
+        max_depth: 0,
+        candidates: 0,
+    }
+    .check()
+    .expect("valid")
+}
+
+#[test]
+fn extra_trees_learn_a_smooth_two_output_function() {
+    let (x, y) = smooth_problem(4000, 1);
+    let f = extra(20).fit(Rows::new(&x, 2), Rows::new(&y, 2), 7);
+    let (xt, yt) = smooth_problem(500, 2);
+    let p = predict(&f, &xt);
+    let mse: f64 = p.iter().zip(&yt).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64;
+    assert!(mse < 2e-3, "test mse {mse}");
+}
+
+#[test]
+fn fits_are_bit_identical_whatever_the_thread_count() {
+    let (x, y) = smooth_problem(3000, 3);
+    let fit_with = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| extra(8).fit(Rows::new(&x, 2), Rows::new(&y, 2), 11))
+    };
+    let one = fit_with(1);
+    let two = fit_with(2);
+    assert_eq!(one, two);
+    let p1 = predict(&one, &x);
+    let p2 = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("pool")
+        .install(|| predict(&two, &x));
+    assert!(p1.iter().zip(&p2).all(|(a, b)| a.to_bits() == b.to_bits()));
+    // Another seed gives another forest.
+    assert_ne!(one, extra(8).fit(Rows::new(&x, 2), Rows::new(&y, 2), 12));
+}
+
+#[test]
+fn params_are_checked_once() {
+    let bad = ForestParams {
+        trees: 0,
+        ..ForestParams::default()
+    };
+    let err = bad.check().expect_err("zero trees");
+    assert!(err.to_string().contains("trees"), "{err}");
+    let bad = ForestParams {
+        min_leaf: 0,
+        ..ForestParams::default()
+    };
+    assert!(bad.check().is_err());
+    // A single tree ignores a tree count.
+    let p = ForestParams {
+        kind: RegressorKind::Tree,
+        trees: 30,
+        ..ForestParams::default()
+    };
+    assert_eq!(p.check().expect("valid").get().trees, 1);
+}
+
+#[test]
+fn models_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<Forest>();
+    check::<Tree>();
+}
