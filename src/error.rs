@@ -11,6 +11,8 @@ pub enum Error {
     #[error(transparent)]
     Params(#[from] crate::params::ParamsError),
     #[error(transparent)]
+    Train(#[from] crate::fitted_q::TrainError),
+    #[error(transparent)]
     Model(#[from] crate::model::ModelError),
     #[error(transparent)]
     Env(#[from] crate::env::EnvError),

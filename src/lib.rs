@@ -10,6 +10,7 @@
 //! the same parts.
 //!
 //! # Layout
+//! - [`cli`]: the `bftq` command line: flags, progress bars, output.
 //! - [`dataset`]: `Transition`, `Batch`, the batch CSV format (read, write, errors with line and column).
 //! - [`regressor`]: fit/predict traits, multi-output regression trees and extra-trees.
 //! - [`hull`]: the upper concave hull of (Q_c, Q_r) points and SOLVE, the mixture for a budget.
@@ -22,6 +23,7 @@
 //! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
 
+pub mod cli;
 pub mod dataset;
 pub mod env;
 pub mod error;

@@ -3,16 +3,12 @@
 #![allow(clippy::unwrap_used, reason = "a failing test should panic")]
 
 use bftq::env::{
-    ACTION_NAMES, DONT_MOVE, Disc, Env, EnvError, MOVE_BOTTOM, MOVE_RIGHT, World,
-    default_hole_count, generate,
+    ACTION_NAMES, DONT_MOVE, Disc, Env, EnvError, MOVE_BOTTOM, MOVE_RIGHT, World, default_hole_count, generate,
 };
 use bftq::rng::Rng;
 
 fn disc(x: f64, y: f64, radius: f64) -> Disc {
-    Disc {
-        center: [x, y],
-        radius,
-    }
+    Disc { center: [x, y], radius }
 }
 
 /// A noiseless 5x5 world: goal at (4, 4), one hole at (1, 0).
@@ -39,10 +35,7 @@ fn env_is_send_sync_and_describes_itself() {
     let env: &dyn Env = &w;
     assert_eq!(env.state_dim(), 2);
     assert_eq!(env.n_actions(), 3);
-    assert_eq!(
-        env.action_names(),
-        ["move_right", "move_bottom", "dont_move"]
-    );
+    assert_eq!(env.action_names(), ["move_right", "move_bottom", "dont_move"]);
     assert_eq!(ACTION_NAMES, ["move_right", "move_bottom", "dont_move"]);
     assert_eq!((MOVE_RIGHT, MOVE_BOTTOM, DONT_MOVE), (0, 1, 2));
     assert_eq!(env.start(), vec![0.0, 0.0]);
@@ -229,16 +222,8 @@ fn validation_names_the_field_and_the_value_found() {
         ((|w| w.goal.center = [4.0, 4.5]), "goal.center", "4.5"),
         ((|w| w.goal.radius = 0.0), "goal.radius", "0"),
         ((|w| w.goal.radius = f64::INFINITY), "goal.radius", "inf"),
-        (
-            (|w| w.holes.push(disc(9.0, 1.0, 0.5))),
-            "holes[1].center",
-            "9.0",
-        ),
-        (
-            (|w| w.holes.push(disc(2.0, 1.0, -0.5))),
-            "holes[1].radius",
-            "-0.5",
-        ),
+        ((|w| w.holes.push(disc(9.0, 1.0, 0.5))), "holes[1].center", "9.0"),
+        ((|w| w.holes.push(disc(2.0, 1.0, -0.5))), "holes[1].radius", "-0.5"),
         ((|w| w.noise_std = -0.25), "noise_std", "-0.25"),
         ((|w| w.noise_std = f64::NAN), "noise_std", "NaN"),
         ((|w| w.horizon = 0), "horizon", "0"),
@@ -283,20 +268,14 @@ fn json_errors_keep_line_and_column_and_name_the_source() {
             Err(e @ EnvError::Json { .. }) => {
                 let shown = e.to_string();
                 assert!(shown.contains("bad.json"), "{shown}");
-                assert!(
-                    shown.contains("line") && shown.contains("column"),
-                    "{shown}"
-                );
+                assert!(shown.contains("line") && shown.contains("column"), "{shown}");
             }
             other => panic!("expected a JSON error for {text:?}, got {other:?}"),
         }
     }
     let three = "{\"size\": 5, \"start\": [0, 0, 1]}";
     let shown = World::from_json_str(three, "x").unwrap_err().to_string();
-    assert!(
-        shown.contains("[x, y]") && shown.contains("[0.0, 0.0, 1.0]"),
-        "{shown}"
-    );
+    assert!(shown.contains("[x, y]") && shown.contains("[0.0, 0.0, 1.0]"), "{shown}");
     let shown = World::from_json_str("{\"size\": 5, \"start\": [0, 0]}", "x")
         .unwrap_err()
         .to_string();
@@ -304,10 +283,7 @@ fn json_errors_keep_line_and_column_and_name_the_source() {
     let shown = World::from_json_str("{\"size\": 5, \"horizon\": -2}", "x")
         .unwrap_err()
         .to_string();
-    assert!(
-        shown.contains("`horizon`") && shown.contains("-2"),
-        "{shown}"
-    );
+    assert!(shown.contains("`horizon`") && shown.contains("-2"), "{shown}");
 }
 
 #[test]
@@ -359,11 +335,7 @@ fn random_worlds_avoid_start_and_goal_and_depend_only_on_the_seed() {
             let mut cells: Vec<[f64; 2]> = w.holes.iter().map(|h| h.center).collect();
             for h in &w.holes {
                 assert_eq!(h.radius, 0.5);
-                assert!(
-                    h.center
-                        .iter()
-                        .all(|v| v.fract() == 0.0 && (0.0..=far).contains(v))
-                );
+                assert!(h.center.iter().all(|v| v.fract() == 0.0 && (0.0..=far).contains(v)));
                 assert_ne!(h.center, [0.0, 0.0]);
                 assert_ne!(h.center, [far, far]);
             }

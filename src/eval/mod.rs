@@ -1,1 +1,12 @@
-//! Rollouts and budget sweeps.
+//! Rollouts and budget sweeps: how a policy does in a simulator.
+//!
+//! An episode starts at the simulator's start state with the requested
+//! budget; at each step the policy decides with the budget it has, the
+//! simulator moves, and the next budget is the decision's `next_budget` (the
+//! budget the sampled action passes on). Returns are undiscounted sums.
+
+mod plot;
+mod rollout;
+
+pub use plot::{Series, SvgPlot};
+pub use rollout::{BudgetResult, Episode, StepRecord, evaluate, rollout};

@@ -20,6 +20,7 @@ pub use ftq::{FTQ_GRID, greedy};
 pub use q::{QFunctions, QScratch, hull_points};
 pub use report::{IterationReport, Observer, TrainReport};
 
+
 use crate::dataset::Batch;
 use crate::params::{Algorithm, ValidTrainParams};
 use crate::regressor::Rows;

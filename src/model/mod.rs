@@ -15,6 +15,7 @@
 //! newer-format file is refused with a message saying which, and a model is
 //! never half-loaded.
 
+mod build;
 mod file;
 
 pub use file::{FORMAT_VERSION, Model, ModelError, TrainingInfo};

@@ -1,0 +1,183 @@
+//! Flags of every subcommand.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::params::{Algorithm, BudgetMode};
+use crate::policy::Mode;
+use crate::regressor::RegressorKind;
+
+/// Budgeted Fitted-Q: budgeted policies from logged transitions, served over HTTP.
+#[derive(Debug, Parser)]
+#[command(name = "bftq", version, about, long_about = None)]
+pub struct Cli {
+    /// More log output on stderr (or set BFTQ_LOG, e.g. BFTQ_LOG=debug).
+    #[arg(long, short, global = true)]
+    pub verbose: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate a batch of transitions in a 2-D world (states and actions uniform).
+    Generate(GenerateArgs),
+    /// Fit a model file from a batch CSV (BFTQ, or the FTQ(λ) baseline).
+    Train(TrainArgs),
+    /// Print one decision of a model as JSON.
+    Act(ActArgs),
+    /// Roll a model out in a 2-D world at several budgets.
+    Eval(EvalArgs),
+    /// Write a random 2-D world as JSON.
+    World(WorldArgs),
+}
+
+/// `bftq generate`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// World JSON (CONTRACTS §2); default: the built-in 5x5 world.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Number of transitions.
+    #[arg(long, default_value_t = 15_000)]
+    pub transitions: usize,
+    /// Seed: the same seed gives the same batch.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output CSV.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `bftq train`. Flags override the `--config` file, which overrides the defaults.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Batch CSV (CONTRACTS §1).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output model file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// JSON file of training settings (keys as the flags, with underscores).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// bftq (one model, every budget) or ftq (penalised reward r - λc). [default: bftq]
+    #[arg(long)]
+    pub algo: Option<Algorithm>,
+    /// FTQ penalty on the cost. [default: 0]
+    #[arg(long)]
+    pub lambda: Option<f64>,
+    /// Reward discount. [default: 1]
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Cost discount. [default: 1]
+    #[arg(long)]
+    pub gamma_c: Option<f64>,
+    /// Top of the budget grid. [default: 1]
+    #[arg(long)]
+    pub budget_max: Option<f64>,
+    /// Grid points from 0 to --budget-max, both included. [default: 21]
+    #[arg(long)]
+    pub budget_steps: Option<usize>,
+    /// Iteration cap. [default: 15]
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Stop when the RMS change of the targets is below this. [default: 1e-4]
+    #[arg(long)]
+    pub tolerance: Option<f64>,
+    /// How the budget reaches the regressor: axis (one output per grid budget) or feature (the paper's). [default: axis]
+    #[arg(long)]
+    pub budget_mode: Option<BudgetMode>,
+    /// tree (one CART tree) or extra-trees. [default: extra-trees]
+    #[arg(long)]
+    pub regressor: Option<RegressorKind>,
+    /// Trees of the extra-trees ensemble. [default: 30]
+    #[arg(long)]
+    pub trees: Option<usize>,
+    /// Minimum samples per leaf. [default: 5]
+    #[arg(long)]
+    pub min_leaf: Option<usize>,
+    /// Maximum tree depth, 0 for none. [default: 0]
+    #[arg(long)]
+    pub max_depth: Option<usize>,
+    /// Seed of the randomised trees. [default: 0]
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Number of actions (default: the largest index in the batch + 1).
+    #[arg(long)]
+    pub actions: Option<usize>,
+    /// Comma-separated action names (default a0, a1, ...).
+    #[arg(long, value_delimiter = ',')]
+    pub action_names: Option<Vec<String>>,
+    /// No progress bar or summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `bftq act`.
+#[derive(Debug, Args)]
+pub struct ActArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Comma-separated state values.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
+    pub state: Vec<f64>,
+    /// The budget (finite, >= 0; above the model's grid it is clamped).
+    #[arg(long)]
+    pub budget: f64,
+    /// fitted (π and b) or hull (exact SOLVE on Q_r, Q_c).
+    #[arg(long, default_value = "fitted")]
+    pub mode: Mode,
+    /// Seed of the action draw.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// `bftq eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// World JSON; default: the built-in 5x5 world.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Comma-separated budgets (an FTQ model ignores them and gives one row).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.2,0.3,0.5,1")]
+    pub budgets: Vec<f64>,
+    /// Episodes per budget.
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: usize,
+    /// Seed: the same seed gives the same episodes.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// fitted or hull.
+    #[arg(long, default_value = "fitted")]
+    pub mode: Mode,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write a reward-versus-cost SVG plot.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+/// `bftq world`.
+#[derive(Debug, Args)]
+pub struct WorldArgs {
+    /// Side N of the N x N world.
+    #[arg(long, default_value_t = 10)]
+    pub size: usize,
+    /// Number of holes (default: 20% of the cells).
+    #[arg(long)]
+    pub holes: Option<usize>,
+    /// Seed: the same seed gives the same world.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output JSON (default: stdout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}

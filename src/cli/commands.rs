@@ -1,0 +1,208 @@
+//! What each subcommand does.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+
+use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, TrainArgs, WorldArgs};
+use super::progress::TrainProgress;
+use crate::dataset::{read_csv, write_csv};
+use crate::env::{World, default_hole_count, generate};
+use crate::eval::{BudgetResult, Series, SvgPlot, evaluate};
+use crate::model::Model;
+use crate::params::{Algorithm, TrainParams};
+use crate::rng::Rng;
+
+/// Runs one subcommand.
+pub fn run(command: Command) -> Result<()> {
+    match command {
+        Command::Generate(a) => generate_cmd(a),
+        Command::Train(a) => train_cmd(a),
+        Command::Act(a) => act_cmd(a),
+        Command::Eval(a) => eval_cmd(a),
+        Command::World(a) => world_cmd(a),
+    }
+}
+
+/// The world of `--world`, or the built-in 5x5 world.
+pub fn load_world(path: Option<&Path>) -> Result<World> {
+    Ok(match path {
+        Some(p) => World::load(p)?,
+        None => World::paper_5x5(),
+    })
+}
+
+fn generate_cmd(a: GenerateArgs) -> Result<()> {
+    let world = load_world(a.world.as_deref())?;
+    if a.transitions == 0 {
+        bail!("--transitions must be at least 1");
+    }
+    let batch = generate(&world, a.transitions, a.seed);
+    write_csv(&a.out, &batch)?;
+    eprintln!("{}: {}", a.out.display(), batch.summary());
+    Ok(())
+}
+
+/// Defaults, then the config file, then the flags.
+fn train_params(a: &TrainArgs) -> Result<TrainParams> {
+    let mut p = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+            serde_json::from_str::<TrainParams>(&text).with_context(|| format!("{}", path.display()))?
+        }
+        None => TrainParams::default(),
+    };
+    macro_rules! set {
+        ($($field:ident),+) => { $(if let Some(v) = a.$field.clone() { p.$field = v; })+ };
+    }
+    set!(algo, lambda, gamma, gamma_c, budget_max, budget_steps, iterations, tolerance, budget_mode, seed);
+    if let Some(v) = a.regressor {
+        p.regressor.kind = v;
+    }
+    if let Some(v) = a.trees {
+        p.regressor.trees = v;
+    }
+    if let Some(v) = a.min_leaf {
+        p.regressor.min_leaf = v;
+    }
+    if let Some(v) = a.max_depth {
+        p.regressor.max_depth = v;
+    }
+    if a.actions.is_some() {
+        p.actions = a.actions;
+    }
+    if a.action_names.is_some() {
+        p.action_names = a.action_names.clone();
+    }
+    Ok(p)
+}
+
+fn train_cmd(a: TrainArgs) -> Result<()> {
+    let params = train_params(&a)?;
+    // Check the settings before reading a possibly large batch.
+    params.clone().check()?;
+    let batch = read_csv(&a.data, params.actions)?;
+    if !a.quiet {
+        eprintln!("{}: {}", a.data.display(), batch.summary());
+    }
+    let mut progress = TrainProgress::new(a.quiet);
+    let model = Model::train(&batch, params, &mut progress)?;
+    progress.finish();
+    model.save(&a.out)?;
+    if !a.quiet {
+        let r = &model.info.report;
+        let (reg, pred, solve) = r.split();
+        eprintln!(
+            "{}: {} model, {} iterations{}, {:.2} s (regression {:.2} s, prediction {:.2} s, hull+SOLVE {:.2} s, π/b fit {:.2} s)",
+            a.out.display(),
+            model.info.params.algo,
+            r.iterations.len(),
+            if r.converged { " (converged)" } else { "" },
+            r.total_s,
+            reg,
+            pred,
+            solve,
+            r.policy_fit_s
+        );
+    }
+    Ok(())
+}
+
+fn act_cmd(a: ActArgs) -> Result<()> {
+    let model = Model::load(&a.model)?;
+    let d = model
+        .policy
+        .act(&a.state, a.budget, a.mode, &mut Rng::new(a.seed))?;
+    println!("{}", serde_json::to_string_pretty(&d)?);
+    Ok(())
+}
+
+fn eval_cmd(a: EvalArgs) -> Result<()> {
+    let model = Model::load(&a.model)?;
+    let world = load_world(a.world.as_deref())?;
+    if model.policy.state_dim() != 2 || model.policy.n_actions() != 3 {
+        bail!(
+            "the model has {} state values and {} actions; the 2-D world has 2 and 3",
+            model.policy.state_dim(),
+            model.policy.n_actions()
+        );
+    }
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if let Some(b) = a.budgets.iter().find(|b| !(b.is_finite() && **b >= 0.0)) {
+        bail!("budget {b} is not a finite number >= 0");
+    }
+    let budgets = match model.policy.algorithm() {
+        Algorithm::Ftq => vec![0.0],
+        Algorithm::Bftq => a.budgets.clone(),
+    };
+    let results = evaluate(&model.policy, &world, &budgets, a.episodes, a.mode, a.seed)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+    } else {
+        print_table(&results, &mut std::io::stdout().lock())?;
+    }
+    if let Some(path) = &a.plot {
+        let plot = frontier_plot(&results, &format!("{} ({})", a.model.display(), a.mode));
+        std::fs::write(path, plot.render()).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// A readable table of evaluation results.
+pub fn print_table(results: &[BudgetResult], out: &mut dyn Write) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "{:>8} {:>16} {:>16} {:>8} {:>8} {:>8} {:>8}",
+        "budget", "reward (±95%)", "cost (±95%)", "r std", "c std", "length", "over β"
+    )?;
+    for r in results {
+        writeln!(
+            out,
+            "{:>8.3} {:>9.4} ±{:<6.4} {:>9.4} ±{:<6.4} {:>8.4} {:>8.4} {:>8.2} {:>7.1}%",
+            r.budget,
+            r.reward_mean,
+            r.reward_ci95,
+            r.cost_mean,
+            r.cost_ci95,
+            r.reward_std,
+            r.cost_std,
+            r.length_mean,
+            100.0 * r.over_budget_fraction
+        )?;
+    }
+    Ok(())
+}
+
+/// Reward against cost, one labelled point per budget.
+pub fn frontier_plot(results: &[BudgetResult], title: &str) -> SvgPlot {
+    SvgPlot {
+        title: title.to_string(),
+        x_label: "cost (mean over episodes)".into(),
+        y_label: "reward (mean over episodes)".into(),
+        series: vec![Series {
+            name: "BFTQ(β)".into(),
+            color: "#1f77b4".into(),
+            points: results
+                .iter()
+                .map(|r| (r.cost_mean, r.reward_mean, r.cost_ci95, r.reward_ci95, format!("β={}", r.budget)))
+                .collect(),
+            line: true,
+            markers: true,
+        }],
+    }
+}
+
+fn world_cmd(a: WorldArgs) -> Result<()> {
+    let holes = a.holes.unwrap_or_else(|| default_hole_count(a.size));
+    let world = World::random(a.size, holes, a.seed);
+    world.validate()?;
+    let json = world.to_json_pretty();
+    match &a.out {
+        Some(p) => std::fs::write(p, json + "\n").with_context(|| format!("{}", p.display()))?,
+        None => println!("{json}"),
+    }
+    Ok(())
+}
