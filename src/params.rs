@@ -156,10 +156,10 @@ impl TrainParams {
             ));
         }
         finite_in("tolerance", self.tolerance, 0.0, f64::MAX, "a finite number >= 0")?;
-        if let Some(a) = self.actions {
-            if !(1..=1000).contains(&a) {
-                return Err(ParamsError::new("actions", "an integer in 1..=1000", a));
-            }
+        if let Some(a) = self.actions
+            && !(1..=1000).contains(&a)
+        {
+            return Err(ParamsError::new("actions", "an integer in 1..=1000", a));
         }
         if let Some(names) = &self.action_names {
             if names.iter().any(|n| n.trim().is_empty()) {
@@ -171,10 +171,10 @@ impl TrainParams {
             if sorted.len() != names.len() {
                 return Err(ParamsError::new("action_names", "distinct names", names.join(",")));
             }
-            if let Some(a) = self.actions {
-                if a != names.len() {
-                    return Err(ParamsError::new("action_names", "one name per action", names.join(",")));
-                }
+            if let Some(a) = self.actions
+                && a != names.len()
+            {
+                return Err(ParamsError::new("action_names", "one name per action", names.join(",")));
             }
         }
         let forest = self.regressor.check()?;

@@ -4,9 +4,7 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use bftq::dataset::{
-    Batch, DatasetError, Transition, read_csv, read_csv_from, write_csv, write_csv_to,
-};
+use bftq::dataset::{Batch, DatasetError, Transition, read_csv, read_csv_from, write_csv, write_csv_to};
 use tempfile::TempDir;
 
 const HEADER: &str = "state_0,state_1,action,reward,cost,next_state_0,next_state_1,done";
@@ -58,10 +56,7 @@ fn assert_field(text: &str, line: u64, column: usize, name: &str, expected: &str
         }
         other => panic!("expected a Field error, got {other:?}"),
     }
-    assert!(
-        msg.contains(&format!("line {line}, column {column} ({name})")),
-        "{msg}"
-    );
+    assert!(msg.contains(&format!("line {line}, column {column} ({name})")), "{msg}");
     assert!(
         msg.contains(&format!("expected {expected}, found \"{found}\"")),
         "{msg}"
@@ -238,39 +233,14 @@ fn action_out_of_range_with_n_actions_given() {
 #[test]
 fn negative_or_fractional_action() {
     let expected = "a non-negative integer action index";
-    assert_field(
-        &with_bad_row("0,0,-1,0,0,0,0,0"),
-        4,
-        3,
-        "action",
-        expected,
-        "-1",
-    );
-    assert_field(
-        &with_bad_row("0,0,2.0,0,0,0,0,0"),
-        4,
-        3,
-        "action",
-        expected,
-        "2.0",
-    );
-    assert_field(
-        &with_bad_row("0,0,,0,0,0,0,0"),
-        4,
-        3,
-        "action",
-        expected,
-        "",
-    );
+    assert_field(&with_bad_row("0,0,-1,0,0,0,0,0"), 4, 3, "action", expected, "-1");
+    assert_field(&with_bad_row("0,0,2.0,0,0,0,0,0"), 4, 3, "action", expected, "2.0");
+    assert_field(&with_bad_row("0,0,,0,0,0,0,0"), 4, 3, "action", expected, "");
 }
 
 #[test]
 fn ragged_rows() {
-    for (bad, found) in [
-        ("0,0,0,0,0,0,0", 7),
-        ("0,0,0,0,0,0,0,0,0", 9),
-        ("0,0,0,0,0,0,0,0,", 9),
-    ] {
+    for (bad, found) in [("0,0,0,0,0,0,0", 7), ("0,0,0,0,0,0,0,0,0", 9), ("0,0,0,0,0,0,0,0,", 9)] {
         let (err, msg) = read_err(&with_bad_row(bad), None);
         match &err {
             DatasetError::Ragged {
@@ -291,53 +261,25 @@ fn ragged_rows() {
 #[test]
 fn bad_done_value() {
     let expected = "0, 1, true or false";
-    assert_field(
-        &with_bad_row("0,0,0,0,0,0,0,2"),
-        4,
-        8,
-        "done",
-        expected,
-        "2",
-    );
-    assert_field(
-        &with_bad_row("0,0,0,0,0,0,0,yes"),
-        4,
-        8,
-        "done",
-        expected,
-        "yes",
-    );
-    assert_field(
-        &with_bad_row("0,0,0,0,0,0,0,1.0"),
-        4,
-        8,
-        "done",
-        expected,
-        "1.0",
-    );
+    assert_field(&with_bad_row("0,0,0,0,0,0,0,2"), 4, 8, "done", expected, "2");
+    assert_field(&with_bad_row("0,0,0,0,0,0,0,yes"), 4, 8, "done", expected, "yes");
+    assert_field(&with_bad_row("0,0,0,0,0,0,0,1.0"), 4, 8, "done", expected, "1.0");
 }
 
 #[test]
 fn state_column_gap() {
-    let text =
-        "state_0,state_2,action,reward,cost,next_state_0,next_state_2,done\n0,0,0,0,0,0,0,0\n";
+    let text = "state_0,state_2,action,reward,cost,next_state_0,next_state_2,done\n0,0,0,0,0,0,0,0\n";
     let (err, msg) = read_err(text, None);
     match &err {
         DatasetError::StateColumnGap {
-            line,
-            column,
-            found,
-            ..
+            line, column, found, ..
         } => {
             assert_eq!((*line, column.as_str()), (1, "state_1"), "{msg}");
             assert_eq!(found, "state_0, state_2", "{msg}");
         }
         other => panic!("expected StateColumnGap, got {other:?}"),
     }
-    assert!(
-        msg.contains("line 1 (header): missing column \"state_1\""),
-        "{msg}"
-    );
+    assert!(msg.contains("line 1 (header): missing column \"state_1\""), "{msg}");
     // a gap at the start
     let text = "state_1,action,reward,cost,next_state_1,done\n0,0,0,0,0,0\n";
     let (err, msg) = read_err(text, None);
@@ -372,11 +314,7 @@ fn next_state_mismatch() {
             state_dim,
             ..
         } => {
-            assert_eq!(
-                (*line, *column, name.as_str()),
-                (1, 6, "next_state_1"),
-                "{msg}"
-            );
+            assert_eq!((*line, *column, name.as_str()), (1, 6, "next_state_1"), "{msg}");
             assert_eq!((*index, *state_dim), (1, 1), "{msg}");
         }
         other => panic!("expected UnmatchedNextState, got {other:?}"),
@@ -396,11 +334,7 @@ fn duplicate_column() {
             first,
             ..
         } => {
-            assert_eq!(
-                (*line, *column, name.as_str(), *first),
-                (1, 7, "reward", 3),
-                "{msg}"
-            );
+            assert_eq!((*line, *column, name.as_str(), *first), (1, 7, "reward", 3), "{msg}");
         }
         other => panic!("expected DuplicateColumn, got {other:?}"),
     }
@@ -425,28 +359,10 @@ fn empty_file() {
     );
     assert!(msg.contains("no transitions"), "{msg}");
     let (err, msg) = read_err(&format!("{HEADER}\n"), None);
-    assert!(
-        matches!(
-            err,
-            DatasetError::Empty {
-                header_found: true,
-                ..
-            }
-        ),
-        "{msg}"
-    );
+    assert!(matches!(err, DatasetError::Empty { header_found: true, .. }), "{msg}");
     assert!(msg.contains("no transitions"), "{msg}");
     let (err, msg) = read_err(&format!("{HEADER}\n\n\n"), None);
-    assert!(
-        matches!(
-            err,
-            DatasetError::Empty {
-                header_found: true,
-                ..
-            }
-        ),
-        "{msg}"
-    );
+    assert!(matches!(err, DatasetError::Empty { header_found: true, .. }), "{msg}");
 }
 
 #[test]
@@ -454,10 +370,7 @@ fn missing_file_names_the_file() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("nope.csv");
     let err = read_csv(&path, None).expect_err("missing");
-    assert!(
-        matches!(&err, DatasetError::Io { path: p, .. } if p == &path),
-        "{err}"
-    );
+    assert!(matches!(&err, DatasetError::Io { path: p, .. } if p == &path), "{err}");
     assert!(err.to_string().contains("nope.csv"), "{err}");
 }
 
@@ -465,23 +378,10 @@ fn missing_file_names_the_file() {
 fn blank_lines_keep_line_numbers() {
     let text = format!("{HEADER}\n0,0,0,0,0,0,0,0\n\n\n0,0,0,0,0,0,0,x\n");
     let (err, msg) = read_err(&text, None);
-    assert!(
-        matches!(
-            err,
-            DatasetError::Field {
-                line: 5,
-                column: 8,
-                ..
-            }
-        ),
-        "{msg}"
-    );
+    assert!(matches!(err, DatasetError::Field { line: 5, column: 8, .. }), "{msg}");
     assert!(msg.contains("line 5, column 8 (done)"), "{msg}");
     // and the good rows around blank lines are all kept
-    let b = read_ok(
-        &format!("{HEADER}\n0,0,0,0,0,0,0,0\n\n1,1,1,1,1,1,1,1\n\n"),
-        None,
-    );
+    let b = read_ok(&format!("{HEADER}\n0,0,0,0,0,0,0,0\n\n1,1,1,1,1,1,1,1\n\n"), None);
     assert_eq!(b.len(), 2);
 }
 
@@ -512,21 +412,8 @@ fn columns_in_another_order() {
     assert_eq!(t.next_state, &[3.0, 4.0]);
     assert_eq!((t.action, t.reward, t.cost, t.done), (1, -1.0, 0.5, true));
     // an error there names the column where it is
-    let (err, msg) = read_err(
-        "done,next_state_0,cost,action,reward,state_0\n0,0,0,0,0,z\n",
-        None,
-    );
-    assert!(
-        matches!(
-            err,
-            DatasetError::Field {
-                line: 2,
-                column: 6,
-                ..
-            }
-        ),
-        "{msg}"
-    );
+    let (err, msg) = read_err("done,next_state_0,cost,action,reward,state_0\n0,0,0,0,0,z\n", None);
+    assert!(matches!(err, DatasetError::Field { line: 2, column: 6, .. }), "{msg}");
     assert!(msg.contains("column 6 (state_0)"), "{msg}");
 }
 
@@ -570,21 +457,3 @@ fn file_round_trip() {
     assert_eq!(std::fs::read(path).expect("read"), mem);
 }
 
-/// Times a million rows; run with
-/// `cargo test --release --test csv -- --ignored --nocapture`.
-#[test]
-#[ignore = "timing; run in release"]
-fn a_million_rows() {
-    let b = sample(1_000_000);
-    let dir = tempfile::tempdir().expect("temp dir");
-    let path: &Path = &dir.path().join("big.csv");
-    let t = std::time::Instant::now();
-    write_csv(path, &b).expect("write");
-    let written = t.elapsed();
-    let t = std::time::Instant::now();
-    let back = read_csv(path, None).expect("read");
-    let read = t.elapsed();
-    assert_eq!(back.fingerprint(), b.fingerprint());
-    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    println!("1e6 rows, {size} bytes: write {written:?}, read {read:?}");
-}

@@ -126,7 +126,7 @@ pub struct ActArgs {
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
     pub state: Vec<f64>,
     /// The budget (finite, >= 0; above the model's grid it is clamped).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub budget: f64,
     /// fitted (π and b) or hull (exact SOLVE on Q_r, Q_c).
     #[arg(long, default_value = "fitted")]

@@ -165,9 +165,20 @@ impl Model {
         Ok(model)
     }
 
-    /// FNV-1a of the model's file bytes (hex): tells served models apart.
+    /// A fingerprint of what the model does (hex): FNV-1a of the encoded
+    /// policy, settings and training-data fingerprint. The measured timings
+    /// are left out, so training the same data with the same settings twice
+    /// gives the same fingerprint.
     pub fn fingerprint(&self) -> Result<String, ModelError> {
-        Ok(format!("{:016x}", fnv1a64(&self.to_bytes()?)))
+        let encode = |e: postcard::Error| ModelError::Corrupt {
+            path: "<memory>".into(),
+            reason: format!("cannot encode: {e}"),
+        };
+        let mut h = crate::hash::Fnv64::default();
+        h.write(&postcard::to_stdvec(&self.policy).map_err(encode)?);
+        h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
+        h.write(self.info.data_fingerprint.as_bytes());
+        Ok(format!("{:016x}", h.finish()))
     }
 
     /// Checks that every part agrees with every other.

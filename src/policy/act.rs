@@ -98,6 +98,11 @@ impl BudgetedPolicy {
         self.action_names.len()
     }
 
+    /// The fitted Q-functions.
+    pub fn q(&self) -> &QFunctions {
+        &self.q
+    }
+
     /// The budget grid.
     pub fn grid(&self) -> &[f64] {
         &self.grid

@@ -24,7 +24,7 @@ pub struct Rows<'a> {
 impl<'a> Rows<'a> {
     /// A view of `data` as rows of `cols` values.
     pub fn new(data: &'a [f64], cols: usize) -> Self {
-        debug_assert!(cols > 0 && data.len() % cols == 0);
+        debug_assert!(cols > 0 && data.len().is_multiple_of(cols));
         Rows { data, cols }
     }
 

@@ -24,7 +24,9 @@ pub(crate) struct Node {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tree {
     nodes: Vec<Node>,
-    values: Vec<f64>,
+    /// Leaf outputs, stored in single precision: the Q-values and policies
+    /// need no more, and the model file and the prediction loop halve.
+    values: Vec<f32>,
 }
 
 /// How a node picks its split.
@@ -51,12 +53,19 @@ struct Split {
     feature: usize,
     threshold: f64,
     gain: f64,
+    /// Output sums of the rows going left.
+    left: Vec<f64>,
 }
 
 /// Reusable buffers of one tree's fit.
 struct Scratch {
-    sum: Vec<f64>,
+    /// Candidate splits of the random splitter: (feature, threshold).
+    candidates: Vec<(usize, f64)>,
+    /// Their left sums, `candidates x m`, and left counts.
     left: Vec<f64>,
+    n_left: Vec<usize>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
     order: Vec<(f64, u32)>,
     features: Vec<usize>,
 }
@@ -65,7 +74,7 @@ impl Tree {
     /// Fits a tree on all rows of `input`.
     pub(crate) fn fit(input: &FitInput<'_>, rng: &mut Rng) -> Tree {
         let n = input.x.len();
-        let m = input.y.cols;
+        let (d, m) = (input.x.cols, input.y.cols);
         let mut tree = Tree {
             nodes: vec![Node {
                 feature: LEAF,
@@ -77,20 +86,27 @@ impl Tree {
         };
         let mut idx: Vec<u32> = (0..n as u32).collect();
         let mut scratch = Scratch {
-            sum: vec![0.0; m],
-            left: vec![0.0; m],
+            candidates: Vec::new(),
+            left: Vec::new(),
+            n_left: Vec::new(),
+            lo: vec![0.0; d],
+            hi: vec![0.0; d],
             order: Vec::with_capacity(n),
-            features: (0..input.x.cols).collect(),
+            features: (0..d).collect(),
         };
-        // Depth-first, explicit stack: (node, lo, hi, depth).
+        // Depth-first with an explicit stack of (node, lo, hi, depth); the
+        // output sums of each pending node sit on `sums`, in the same order,
+        // handed down from the parent's split so no node re-sums its rows.
         let mut stack = vec![(0usize, 0usize, n, 0usize)];
+        let mut sums = vec![0.0; m];
+        for &r in &idx {
+            sums.iter_mut().zip(input.y.row(r as usize)).for_each(|(o, v)| *o += v);
+        }
         while let Some((node, lo, hi, depth)) = stack.pop() {
+            let sum: Vec<f64> = sums.split_off(sums.len() - m);
             let rows = &mut idx[lo..hi];
-            let split = if hi - lo >= 2 * input.min_leaf
-                && (input.max_depth == 0 || depth < input.max_depth)
-                && !is_pure(input.y, rows)
-            {
-                find_split(input, rows, rng, &mut scratch)
+            let split = if hi - lo >= 2 * input.min_leaf && (input.max_depth == 0 || depth < input.max_depth) {
+                find_split(input, rows, &sum, rng, &mut scratch)
             } else {
                 None
             };
@@ -108,12 +124,14 @@ impl Tree {
                         right: left as u32 + 1,
                     };
                     stack.push((left + 1, mid, hi, depth + 1));
+                    sums.extend(sum.iter().zip(&s.left).map(|(t, l)| t - l));
                     stack.push((left, lo, mid, depth + 1));
+                    sums.extend_from_slice(&s.left);
                 }
                 None => {
                     let offset = tree.values.len();
-                    mean_into(input.y, rows, &mut scratch.sum);
-                    tree.values.extend_from_slice(&scratch.sum);
+                    let inv = 1.0 / (hi - lo) as f64;
+                    tree.values.extend(sum.iter().map(|v| (v * inv) as f32));
                     tree.nodes[node].left = offset as u32;
                 }
             }
@@ -129,7 +147,7 @@ impl Tree {
             let node = &self.nodes[i];
             if node.feature == LEAF {
                 let v = &self.values[node.left as usize..node.left as usize + out.len()];
-                out.iter_mut().zip(v).for_each(|(o, v)| *o += v);
+                out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
                 return;
             }
             i = if x[node.feature as usize] <= node.threshold {
@@ -177,25 +195,6 @@ impl Tree {
     }
 }
 
-fn is_pure(y: Rows<'_>, rows: &[u32]) -> bool {
-    let first = y.row(rows[0] as usize);
-    rows[1..].iter().all(|&r| {
-        y.row(r as usize)
-            .iter()
-            .zip(first)
-            .all(|(a, b)| (a - b).abs() <= 1e-12 * (1.0 + b.abs()))
-    })
-}
-
-fn mean_into(y: Rows<'_>, rows: &[u32], out: &mut [f64]) {
-    out.iter_mut().for_each(|o| *o = 0.0);
-    for &r in rows {
-        out.iter_mut().zip(y.row(r as usize)).for_each(|(o, v)| *o += v);
-    }
-    let inv = 1.0 / rows.len() as f64;
-    out.iter_mut().for_each(|o| *o *= inv);
-}
-
 /// Variance reduction (times n) of a split, up to the constant parent term.
 #[inline]
 fn score(weights: &[f64], left: &[f64], sum: &[f64], n_left: usize, n: usize) -> f64 {
@@ -208,30 +207,25 @@ fn score(weights: &[f64], left: &[f64], sum: &[f64], n_left: usize, n: usize) ->
     s
 }
 
-fn find_split(input: &FitInput<'_>, rows: &[u32], rng: &mut Rng, s: &mut Scratch) -> Option<Split> {
-    let n = rows.len();
-    let y = input.y;
-    s.sum.iter_mut().for_each(|v| *v = 0.0);
-    for &r in rows {
-        s.sum.iter_mut().zip(y.row(r as usize)).for_each(|(o, v)| *o += v);
-    }
-    let parent: f64 = (0..s.sum.len())
-        .map(|j| input.weights[j] * s.sum[j] * s.sum[j] / n as f64)
-        .sum();
+fn find_split(input: &FitInput<'_>, rows: &[u32], sum: &[f64], rng: &mut Rng, s: &mut Scratch) -> Option<Split> {
+    let n = rows.len() as f64;
+    let parent: f64 = (0..sum.len()).map(|j| input.weights[j] * sum[j] * sum[j] / n).sum();
     let best = match input.splitter {
-        Splitter::Best => best_exact(input, rows, s),
-        Splitter::Random { candidates } => best_random(input, rows, rng, s, candidates),
+        Splitter::Best => best_exact(input, rows, sum, s),
+        Splitter::Random { candidates } => best_random(input, rows, sum, rng, s, candidates),
     }?;
-    let gain = best.gain - parent;
-    // A split must reduce the error by more than rounding noise.
+    // A split must reduce the error by more than rounding noise; a pure node
+    // (all targets equal) gains nothing and becomes a leaf here.
     let tol = 1e-12 * (1.0 + parent.abs());
-    (gain > tol).then_some(Split { gain, ..best })
+    (best.gain - parent > tol).then_some(best)
 }
 
-fn best_exact(input: &FitInput<'_>, rows: &[u32], s: &mut Scratch) -> Option<Split> {
+fn best_exact(input: &FitInput<'_>, rows: &[u32], sum: &[f64], s: &mut Scratch) -> Option<Split> {
     let n = rows.len();
+    let m = sum.len();
     let min_leaf = input.min_leaf;
     let mut best: Option<Split> = None;
+    let mut left = vec![0.0; m];
     for f in 0..input.x.cols {
         s.order.clear();
         s.order.extend(rows.iter().map(|&r| (input.x.row(r as usize)[f], r)));
@@ -239,19 +233,16 @@ fn best_exact(input: &FitInput<'_>, rows: &[u32], s: &mut Scratch) -> Option<Spl
         if s.order[0].0 == s.order[n - 1].0 {
             continue;
         }
-        s.left.iter_mut().for_each(|v| *v = 0.0);
+        left.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..n - 1 {
             let (xv, r) = s.order[i];
-            s.left
-                .iter_mut()
-                .zip(input.y.row(r as usize))
-                .for_each(|(o, v)| *o += v);
+            left.iter_mut().zip(input.y.row(r as usize)).for_each(|(o, v)| *o += v);
             let n_left = i + 1;
             let next = s.order[i + 1].0;
             if n_left < min_leaf || n - n_left < min_leaf || xv == next {
                 continue;
             }
-            let g = score(input.weights, &s.left, &s.sum, n_left, n);
+            let g = score(input.weights, &left, sum, n_left, n);
             if best.as_ref().is_none_or(|b| g > b.gain) {
                 let mut threshold = xv + (next - xv) / 2.0;
                 if threshold >= next {
@@ -261,6 +252,7 @@ fn best_exact(input: &FitInput<'_>, rows: &[u32], s: &mut Scratch) -> Option<Spl
                     feature: f,
                     threshold,
                     gain: g,
+                    left: left.clone(),
                 });
             }
         }
@@ -268,62 +260,76 @@ fn best_exact(input: &FitInput<'_>, rows: &[u32], s: &mut Scratch) -> Option<Spl
     best
 }
 
-fn best_random(input: &FitInput<'_>, rows: &[u32], rng: &mut Rng, s: &mut Scratch, candidates: usize) -> Option<Split> {
-    let n = rows.len();
+/// Extra-trees: draw the candidate splits (a uniform threshold in the node's
+/// range of a random non-constant feature, one per feature by default), then
+/// score them all in a single pass over the node's rows.
+fn best_random(
+    input: &FitInput<'_>,
+    rows: &[u32],
+    sum: &[f64],
+    rng: &mut Rng,
+    s: &mut Scratch,
+    candidates: usize,
+) -> Option<Split> {
     let d = input.x.cols;
-    let k = if candidates == 0 { d } else { candidates };
-    let mut best: Option<Split> = None;
-    // Features are visited in a random order; each candidate takes the next
-    // non-constant one (wrapping around when k > d).
+    let m = sum.len();
+    s.lo.iter_mut().for_each(|v| *v = f64::INFINITY);
+    s.hi.iter_mut().for_each(|v| *v = f64::NEG_INFINITY);
+    for &r in rows {
+        for (f, &v) in input.x.row(r as usize).iter().enumerate() {
+            s.lo[f] = s.lo[f].min(v);
+            s.hi[f] = s.hi[f].max(v);
+        }
+    }
     for i in (1..d).rev() {
         s.features.swap(i, rng.below(i + 1));
     }
-    let mut drawn = 0;
-    let mut constant = 0;
-    let mut pos = 0;
-    while drawn < k && constant < d {
-        let f = s.features[pos % d];
-        pos += 1;
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for &r in rows {
-            let v = input.x.row(r as usize)[f];
-            lo = lo.min(v);
-            hi = hi.max(v);
+    let open: Vec<usize> = s.features.iter().copied().filter(|&f| s.lo[f] < s.hi[f]).collect();
+    if open.is_empty() {
+        return None;
+    }
+    let k = if candidates == 0 { d } else { candidates };
+    s.candidates.clear();
+    for c in 0..k {
+        let f = open[c % open.len()];
+        let mut t = rng.uniform_in(s.lo[f], s.hi[f]);
+        if t >= s.hi[f] {
+            t = s.lo[f];
         }
-        if lo >= hi {
-            constant += 1;
-            continue;
-        }
-        constant = 0;
-        drawn += 1;
-        let mut threshold = rng.uniform_in(lo, hi);
-        if threshold >= hi {
-            threshold = lo;
-        }
-        s.left.iter_mut().for_each(|v| *v = 0.0);
-        let mut n_left = 0;
-        for &r in rows {
-            if input.x.row(r as usize)[f] <= threshold {
-                n_left += 1;
-                s.left
-                    .iter_mut()
-                    .zip(input.y.row(r as usize))
-                    .for_each(|(o, v)| *o += v);
+        s.candidates.push((f, t));
+    }
+    s.left.clear();
+    s.left.resize(k * m, 0.0);
+    s.n_left.clear();
+    s.n_left.resize(k, 0);
+    for &r in rows {
+        let x = input.x.row(r as usize);
+        let y = input.y.row(r as usize);
+        for (c, &(f, t)) in s.candidates.iter().enumerate() {
+            if x[f] <= t {
+                s.n_left[c] += 1;
+                s.left[c * m..(c + 1) * m].iter_mut().zip(y).for_each(|(o, v)| *o += v);
             }
         }
-        if n_left < input.min_leaf || n - n_left < input.min_leaf {
+    }
+    let n = rows.len();
+    let mut best: Option<(usize, f64)> = None;
+    for c in 0..k {
+        let nl = s.n_left[c];
+        if nl < input.min_leaf || n - nl < input.min_leaf {
             continue;
         }
-        let g = score(input.weights, &s.left, &s.sum, n_left, n);
-        if best.as_ref().is_none_or(|b| g > b.gain) {
-            best = Some(Split {
-                feature: f,
-                threshold,
-                gain: g,
-            });
+        let g = score(input.weights, &s.left[c * m..(c + 1) * m], sum, nl, n);
+        if best.is_none_or(|b| g > b.1) {
+            best = Some((c, g));
         }
     }
-    best
+    best.map(|(c, gain)| Split {
+        feature: s.candidates[c].0,
+        threshold: s.candidates[c].1,
+        gain,
+        left: s.left[c * m..(c + 1) * m].to_vec(),
+    })
 }
 
 /// Moves the rows going left to the front; returns how many there are.
