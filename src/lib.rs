@@ -20,6 +20,7 @@
 //! - [`params`]: training hyperparameters, checked once into valid types.
 //! - [`env`]: simulators: the `Env` trait and the paper's continuous 2-D world.
 //! - [`eval`]: rollouts and budget sweeps.
+//! - [`optimum`]: the reference frontier of the 2-D world: the constrained-MDP LP on a lattice, checked by simulation.
 //! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
 
@@ -32,6 +33,7 @@ pub mod fitted_q;
 pub mod hash;
 pub mod hull;
 pub mod model;
+pub mod optimum;
 pub mod params;
 pub mod policy;
 pub mod regressor;

@@ -101,7 +101,11 @@ impl Default for TrainParams {
         TrainParams {
             algo: Algorithm::Bftq,
             lambda: 0.0,
-            gamma: 1.0,
+            // Reward slightly discounted: with γ = 1 the errors of the
+            // regression ratchet up through the max of SOLVE over the
+            // iterations (measured in the README); the cost is not, so the
+            // budget bounds the undiscounted expected cost.
+            gamma: 0.98,
             gamma_c: 1.0,
             budget_max: 1.0,
             budget_steps: 21,

@@ -28,10 +28,16 @@ pub enum Command {
     Train(TrainArgs),
     /// Print one decision of a model as JSON.
     Act(ActArgs),
+    /// Print what a model file holds (settings, training record, fingerprint) as JSON.
+    Inspect(InspectArgs),
     /// Roll a model out in a 2-D world at several budgets.
     Eval(EvalArgs),
     /// Write a random 2-D world as JSON.
     World(WorldArgs),
+    /// Serve a model over HTTP (the v1 API).
+    Serve(crate::server::ServeArgs),
+    /// Reproduce the paper's experiments (Fig. 6, 7, 8).
+    Experiment(super::experiment::ExperimentArgs),
 }
 
 /// `bftq generate`.
@@ -69,7 +75,7 @@ pub struct TrainArgs {
     /// FTQ penalty on the cost. [default: 0]
     #[arg(long)]
     pub lambda: Option<f64>,
-    /// Reward discount. [default: 1]
+    /// Reward discount. [default: 0.98]
     #[arg(long)]
     pub gamma: Option<f64>,
     /// Cost discount. [default: 1]
@@ -93,7 +99,7 @@ pub struct TrainArgs {
     /// tree (one CART tree) or extra-trees. [default: extra-trees]
     #[arg(long)]
     pub regressor: Option<RegressorKind>,
-    /// Trees of the extra-trees ensemble. [default: 30]
+    /// Trees of the extra-trees ensemble. [default: 10]
     #[arg(long)]
     pub trees: Option<usize>,
     /// Minimum samples per leaf. [default: 5]
@@ -134,6 +140,14 @@ pub struct ActArgs {
     /// Seed of the action draw.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+}
+
+/// `bftq inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
 }
 
 /// `bftq eval`.

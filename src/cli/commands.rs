@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, TrainArgs, WorldArgs};
+use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, InspectArgs, TrainArgs, WorldArgs};
 use super::progress::TrainProgress;
 use crate::dataset::{read_csv, write_csv};
 use crate::env::{World, default_hole_count, generate};
@@ -20,8 +20,11 @@ pub fn run(command: Command) -> Result<()> {
         Command::Generate(a) => generate_cmd(a),
         Command::Train(a) => train_cmd(a),
         Command::Act(a) => act_cmd(a),
+        Command::Inspect(a) => inspect_cmd(a),
         Command::Eval(a) => eval_cmd(a),
         Command::World(a) => world_cmd(a),
+        Command::Serve(a) => Ok(crate::server::serve(a)?),
+        Command::Experiment(a) => super::experiment::run(a),
     }
 }
 
@@ -114,7 +117,22 @@ fn act_cmd(a: ActArgs) -> Result<()> {
     let d = model
         .policy
         .act(&a.state, a.budget, a.mode, &mut Rng::new(a.seed))?;
-    println!("{}", serde_json::to_string_pretty(&d)?);
+    say!("{}", serde_json::to_string_pretty(&d)?);
+    Ok(())
+}
+
+fn inspect_cmd(a: InspectArgs) -> Result<()> {
+    let model = Model::load(&a.model)?;
+    let p = &model.policy;
+    let info = serde_json::json!({
+        "fingerprint": model.fingerprint()?,
+        "algorithm": p.algorithm(),
+        "state_dim": p.state_dim(),
+        "actions": p.action_names(),
+        "budget_grid": p.grid(),
+        "training": model.info,
+    });
+    say!("{}", serde_json::to_string_pretty(&info)?);
     Ok(())
 }
 
@@ -140,9 +158,11 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
     };
     let results = evaluate(&model.policy, &world, &budgets, a.episodes, a.mode, a.seed)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&results)?);
+        say!("{}", serde_json::to_string_pretty(&results)?);
     } else {
-        print_table(&results, &mut std::io::stdout().lock())?;
+        let mut table = Vec::new();
+        print_table(&results, &mut table)?;
+        say!("{}", String::from_utf8_lossy(&table).trim_end());
     }
     if let Some(path) = &a.plot {
         let plot = frontier_plot(&results, &format!("{} ({})", a.model.display(), a.mode));
@@ -202,7 +222,7 @@ fn world_cmd(a: WorldArgs) -> Result<()> {
     let json = world.to_json_pretty();
     match &a.out {
         Some(p) => std::fs::write(p, json + "\n").with_context(|| format!("{}", p.display()))?,
-        None => println!("{json}"),
+        None => say!("{json}"),
     }
     Ok(())
 }

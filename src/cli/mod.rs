@@ -3,8 +3,16 @@
 //! Every command prints `--help`, exits non-zero with a one-line cause on bad
 //! input, and never panics on what a user typed.
 
+/// `println!` that ends quietly when stdout is closed (`bftq eval | head`).
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(&format!($($arg)*))
+    };
+}
+
 mod args;
 mod commands;
+mod experiment;
 mod progress;
 
 pub use args::{Cli, Command};
@@ -23,6 +31,20 @@ pub fn main() -> ExitCode {
             eprintln!("bftq: error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Writes a line to stdout; a closed pipe ends the process quietly with
+/// success, as `head` and friends expect.
+pub(crate) fn write_stdout(line: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{line}").and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("bftq: error: cannot write to stdout: {e}");
+        std::process::exit(1);
     }
 }
 

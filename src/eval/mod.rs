@@ -5,8 +5,12 @@
 //! simulator moves, and the next budget is the decision's `next_budget` (the
 //! budget the sampled action passes on). Returns are undiscounted sums.
 
+mod experiment;
 mod plot;
 mod rollout;
+mod world_plot;
 
+pub use experiment::{ExperimentConfig, MethodPoint, Tick, fig6, fig7, fig8, random_world};
 pub use plot::{Series, SvgPlot};
 pub use rollout::{BudgetResult, Episode, StepRecord, evaluate, rollout};
+pub use world_plot::trajectories_svg;

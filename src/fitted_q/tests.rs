@@ -14,6 +14,7 @@ pub(crate) fn one_hot(i: usize, d: usize) -> Vec<f64> {
 fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
     TrainParams {
         budget_max,
+        gamma: 1.0,
         budget_steps: 21,
         iterations: 10,
         tolerance: 1e-12,
@@ -150,6 +151,7 @@ fn training_is_deterministic_for_a_seed() {
             ..ForestParams::default()
         },
         budget_max: 5.0,
+        gamma: 1.0,
         seed: 9,
         ..TrainParams::default()
     }

@@ -6,6 +6,7 @@ fn model() -> Model {
     let batch = fig3_batch();
     let params = TrainParams {
         budget_max: 5.0,
+        gamma: 1.0,
         ..TrainParams::default()
     };
     let policy = policy_of(&batch, params.clone());

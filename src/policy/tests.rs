@@ -7,6 +7,7 @@ use crate::rng::Rng;
 fn exact(budget_max: f64) -> TrainParams {
     TrainParams {
         budget_max,
+        gamma: 1.0,
         tolerance: 0.0,
         regressor: ForestParams {
             kind: RegressorKind::Tree,

@@ -55,7 +55,7 @@ impl Default for ForestParams {
     fn default() -> Self {
         ForestParams {
             kind: RegressorKind::ExtraTrees,
-            trees: 30,
+            trees: 10,
             min_leaf: 5,
             max_depth: 0,
             candidates: 0,

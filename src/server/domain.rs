@@ -166,7 +166,13 @@ mod tests {
         let text = id.to_string();
         assert_eq!(text, "0123456789abcdef0011223344556677");
         assert_eq!(text.parse::<EpisodeId>(), Ok(id));
-        for bad in ["", "0123", &text.to_uppercase(), &format!("{text}0"), "g123456789abcdef0011223344556677"] {
+        for bad in [
+            "",
+            "0123",
+            &text.to_uppercase(),
+            &format!("{text}0"),
+            "g123456789abcdef0011223344556677",
+        ] {
             assert_eq!(bad.parse::<EpisodeId>(), Err(InvalidEpisodeId), "{bad:?}");
         }
     }

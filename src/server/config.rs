@@ -1,0 +1,204 @@
+//! `bftq serve` settings: flags and environment variables, checked into a
+//! loaded model, a bound listener and [`Settings`] before anything runs.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+
+use crate::model::{Model, ModelError};
+use crate::policy::Mode;
+
+/// The model `bftq serve` serves without `--model`: BFTQ on the paper's 5x5 world.
+const EMBEDDED_MODEL: &[u8] = include_bytes!("../../models/paper-5x5.bftq");
+const EMBEDDED_NAME: &str = "<embedded paper-5x5 model>";
+
+/// `bftq serve`: every flag can also be set by its environment variable.
+#[derive(Debug, Clone, Args)]
+pub struct ServeArgs {
+    /// Model file [default: the embedded paper-5x5 model].
+    #[arg(long, env = "BFTQ_MODEL")]
+    pub model: Option<PathBuf>,
+    /// Address to listen on (HOST:PORT; port 0 picks a free one).
+    #[arg(long, env = "BFTQ_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: String,
+    /// Execution mode of every decision: fitted (π and b) or hull (exact SOLVE).
+    #[arg(long, env = "BFTQ_MODE", default_value = "fitted")]
+    pub mode: Mode,
+    /// Seconds an unused episode is kept.
+    #[arg(long, env = "BFTQ_EPISODE_TTL", default_value_t = 3600)]
+    pub episode_ttl: u64,
+    /// Live episodes at most (creating one more answers 503).
+    #[arg(long, env = "BFTQ_MAX_EPISODES", default_value_t = 100_000)]
+    pub max_episodes: usize,
+    /// Request body size limit in bytes (larger answers 413).
+    #[arg(long, env = "BFTQ_BODY_LIMIT", default_value_t = 65_536)]
+    pub body_limit: usize,
+    /// Seconds a request may take, reading its body included (longer answers 408).
+    #[arg(long, env = "BFTQ_REQUEST_TIMEOUT", default_value_t = 10)]
+    pub request_timeout: u64,
+    /// Requests handled at once (more answer 503).
+    #[arg(long, env = "BFTQ_CONCURRENCY", default_value_t = 1024)]
+    pub concurrency: usize,
+    /// Tokio worker threads [default: the number of CPUs].
+    #[arg(long, env = "BFTQ_WORKERS")]
+    pub workers: Option<usize>,
+}
+
+/// How a server behaves, apart from its model and address.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// The execution mode of every decision.
+    pub mode: Mode,
+    /// Idle time after which an episode is forgotten.
+    pub episode_ttl: Duration,
+    /// How often expired episodes are swept.
+    pub sweep_every: Duration,
+    /// Live episodes at most.
+    pub max_episodes: usize,
+    /// Request body size limit in bytes.
+    pub body_limit: usize,
+    /// Time a request may take.
+    pub request_timeout: Duration,
+    /// Requests handled at once.
+    pub concurrency: usize,
+}
+
+impl Default for Settings {
+    /// The defaults of `bftq serve`.
+    fn default() -> Self {
+        let ttl = Duration::from_secs(3600);
+        Settings {
+            mode: Mode::Fitted,
+            episode_ttl: ttl,
+            sweep_every: sweep_every(ttl),
+            max_episodes: 100_000,
+            body_limit: 65_536,
+            request_timeout: Duration::from_secs(10),
+            concurrency: 1024,
+        }
+    }
+}
+
+/// A tenth of the TTL, within [1 s, 30 s]: expired episodes linger at most
+/// that long past their TTL (and a full store sweeps on its own).
+fn sweep_every(ttl: Duration) -> Duration {
+    (ttl / 10).clamp(Duration::from_secs(1), Duration::from_secs(30))
+}
+
+impl Settings {
+    /// Checks that every limit is usable.
+    pub fn check(&self) -> Result<(), ServerError> {
+        let positive = [
+            ("episode TTL", self.episode_ttl.is_zero()),
+            ("sweep interval", self.sweep_every.is_zero()),
+            ("request timeout", self.request_timeout.is_zero()),
+            ("max episodes", self.max_episodes == 0),
+            ("body limit", self.body_limit == 0),
+            ("concurrency", self.concurrency == 0),
+        ];
+        match positive.iter().find(|(_, zero)| *zero) {
+            Some((name, _)) => Err(ServerError::Config(format!("the {name} must be greater than 0"))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Why the server could not start or stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("invalid server settings: {0}")]
+    Config(String),
+    #[error("cannot start the runtime: {0}")]
+    Runtime(#[source] std::io::Error),
+    #[error("server failed: {0}")]
+    Serve(#[source] std::io::Error),
+}
+
+/// Everything `serve` needs, checked.
+#[derive(Debug)]
+pub(crate) struct Config {
+    pub model: Model,
+    pub listener: std::net::TcpListener,
+    pub settings: Settings,
+    pub workers: Option<usize>,
+}
+
+impl Config {
+    /// Loads the model, checks the limits, binds the address (in this order,
+    /// so a bad model never holds a port).
+    pub fn from_args(args: ServeArgs) -> Result<Config, ServerError> {
+        let model = match &args.model {
+            Some(path) => Model::load(path)?,
+            None => embedded_model()?,
+        };
+        if args.workers == Some(0) {
+            return Err(ServerError::Config(
+                "the number of workers must be greater than 0".into(),
+            ));
+        }
+        let ttl = Duration::from_secs(args.episode_ttl);
+        let settings = Settings {
+            mode: args.mode,
+            episode_ttl: ttl,
+            sweep_every: sweep_every(ttl),
+            max_episodes: args.max_episodes,
+            body_limit: args.body_limit,
+            request_timeout: Duration::from_secs(args.request_timeout),
+            concurrency: args.concurrency,
+        };
+        settings.check()?;
+        let bind_error = |source| ServerError::Bind {
+            addr: args.addr.clone(),
+            source,
+        };
+        let listener = std::net::TcpListener::bind(&args.addr).map_err(bind_error)?;
+        // tokio takes over a std listener only in non-blocking mode.
+        listener.set_nonblocking(true).map_err(bind_error)?;
+        Ok(Config {
+            model,
+            listener,
+            settings,
+            workers: args.workers,
+        })
+    }
+}
+
+/// The model built into the binary.
+pub fn embedded_model() -> Result<Model, ModelError> {
+    Model::from_bytes(EMBEDDED_MODEL, EMBEDDED_NAME)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_model_loads() {
+        let m = embedded_model();
+        assert!(m.is_ok(), "{m:?}");
+    }
+
+    #[test]
+    fn defaults_are_valid_and_zero_limits_are_not() {
+        assert!(Settings::default().check().is_ok());
+        let bad = Settings {
+            concurrency: 0,
+            ..Settings::default()
+        };
+        match bad.check() {
+            Err(e) => assert!(e.to_string().contains("concurrency"), "{e}"),
+            Ok(()) => panic!("a concurrency of 0 passed"),
+        }
+        assert_eq!(sweep_every(Duration::from_secs(3600)), Duration::from_secs(30));
+        assert_eq!(sweep_every(Duration::from_secs(1)), Duration::from_secs(1));
+    }
+}

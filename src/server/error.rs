@@ -1,0 +1,200 @@
+//! API errors: one enum, one JSON body.
+//!
+//! Every error answer is `{"error": {"code": "...", "message": "...",
+//! "details": {...}}}` (CONTRACTS §4). `message` is for people; `code` is for
+//! programs; `details` is always an object (`{}` when there is nothing more).
+//!
+//! | code | status | when | details |
+//! |---|---|---|---|
+//! | `malformed_json` | 400 | the body is not JSON: empty, truncated, a syntax error, trailing characters, unreadable | `{}` |
+//! | `not_found` | 404 | no such route | `{"path"}` |
+//! | `unknown_episode` | 404 | no episode with this id: never created, expired, forgotten, or not an id at all | `{"episode_id"}` |
+//! | `method_not_allowed` | 405 | the route exists but not with this method (the `Allow` header lists its methods) | `{"method"}` |
+//! | `timeout` | 408 | the request, reading its body included, took longer than `--request-timeout` | `{"timeout_seconds"}` |
+//! | `episode_ended` | 409 | acting on or deleting an episode that was ended (`DELETE`) | `{"episode_id"}` |
+//! | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one (same state) | `{"expected", "found"}` |
+//! | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
+//! | `invalid_value` | 422 | valid JSON, invalid values | `{"field", "path"}` |
+//! | `too_many_episodes` | 503 | `--max-episodes` live episodes already | `{"max_episodes"}` |
+//! | `overloaded` | 503 | `--concurrency` requests already in flight | `{}` |
+//! | `internal` | 500 | a bug; what happened goes to the log, not to the client | `{}` |
+//!
+//! # 400 or 422
+//!
+//! A body that does not parse as JSON is 400. A body that parses but does not
+//! fit is 422 with `details.field`, the top-level field at fault (`"state"`,
+//! `"budget"`, `"seed"`, `"step"`), and `details.path`, where in it (`"state[1]"`):
+//! a missing required field, an unknown field (a typo such as `"setp"` would
+//! otherwise silently disable what it meant to ask for), a wrong type (`"state":
+//! "x"`), a number out of range (a negative budget or seed, or a literal such as
+//! `1e999`, which overflows f64: JSON has no other way to write a non-finite
+//! number), a state of the wrong length. A body that is JSON but not an object
+//! is 422 with `field: null`.
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde_json::{Value, json};
+
+use super::domain::EpisodeId;
+use crate::policy::PolicyError;
+
+/// Every way a request can fail.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ApiError {
+    #[error("malformed JSON body: {0}")]
+    MalformedJson(String),
+    #[error("no route for {path}")]
+    NotFound { path: String },
+    #[error("unknown episode {0:?} (never created, expired, or not an episode id)")]
+    UnknownEpisode(String),
+    #[error("method {0} is not allowed on this route")]
+    MethodNotAllowed(String),
+    #[error("the request took longer than {0} s")]
+    Timeout(f64),
+    #[error("episode {0} has already ended")]
+    EpisodeEnded(EpisodeId),
+    #[error("{message}")]
+    StepConflict { expected: u64, found: u64, message: String },
+    #[error("the request body is too large")]
+    PayloadTooLarge,
+    #[error("invalid {}: {message}", path.as_deref().unwrap_or("request body"))]
+    InvalidValue {
+        field: Option<String>,
+        path: Option<String>,
+        message: String,
+    },
+    #[error("too many live episodes (at most {0}): end some (DELETE) or retry later")]
+    TooManyEpisodes(usize),
+    #[error("the server is at its limit of concurrent requests: retry later")]
+    Overloaded,
+    /// What went wrong is logged, never sent.
+    #[error("internal server error")]
+    Internal(String),
+}
+
+impl ApiError {
+    /// A 422 naming a top-level field (and where in it, if deeper).
+    pub fn invalid(field: &str, path: Option<&str>, message: impl Into<String>) -> Self {
+        ApiError::InvalidValue {
+            field: Some(field.to_string()),
+            path: Some(path.unwrap_or(field).to_string()),
+            message: message.into(),
+        }
+    }
+
+    /// The HTTP status.
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::MalformedJson(_) => StatusCode::BAD_REQUEST,
+            ApiError::NotFound { .. } | ApiError::UnknownEpisode(_) => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
+            ApiError::EpisodeEnded(_) | ApiError::StepConflict { .. } => StatusCode::CONFLICT,
+            ApiError::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::InvalidValue { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::TooManyEpisodes(_) | ApiError::Overloaded => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    /// The stable `code` string.
+    pub fn code(&self) -> &'static str {
+        match self {
+            ApiError::MalformedJson(_) => "malformed_json",
+            ApiError::NotFound { .. } => "not_found",
+            ApiError::UnknownEpisode(_) => "unknown_episode",
+            ApiError::MethodNotAllowed(_) => "method_not_allowed",
+            ApiError::Timeout(_) => "timeout",
+            ApiError::EpisodeEnded(_) => "episode_ended",
+            ApiError::StepConflict { .. } => "step_conflict",
+            ApiError::PayloadTooLarge => "payload_too_large",
+            ApiError::InvalidValue { .. } => "invalid_value",
+            ApiError::TooManyEpisodes(_) => "too_many_episodes",
+            ApiError::Overloaded => "overloaded",
+            ApiError::Internal(_) => "internal",
+        }
+    }
+
+    fn details(&self) -> Value {
+        match self {
+            ApiError::NotFound { path } => json!({ "path": path }),
+            ApiError::UnknownEpisode(id) => json!({ "episode_id": id }),
+            ApiError::MethodNotAllowed(method) => json!({ "method": method }),
+            ApiError::Timeout(seconds) => json!({ "timeout_seconds": seconds }),
+            ApiError::EpisodeEnded(id) => json!({ "episode_id": id }),
+            ApiError::StepConflict { expected, found, .. } => json!({ "expected": expected, "found": found }),
+            ApiError::InvalidValue { field, path, .. } => json!({ "field": field, "path": path }),
+            ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
+            _ => json!({}),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(detail) = &self {
+            tracing::error!(%detail, "internal error");
+        }
+        let body = json!({
+            "error": { "code": self.code(), "message": self.to_string(), "details": self.details() }
+        });
+        (self.status(), Json(body)).into_response()
+    }
+}
+
+impl From<PolicyError> for ApiError {
+    fn from(e: PolicyError) -> Self {
+        match &e {
+            PolicyError::StateLength { .. } => ApiError::invalid("state", None, e.to_string()),
+            PolicyError::StateNotFinite { index, .. } => {
+                ApiError::invalid("state", Some(&format!("state[{index}]")), e.to_string())
+            }
+            PolicyError::Budget(_) => ApiError::invalid("budget", None, e.to_string()),
+        }
+    }
+}
+
+/// What the tower middleware (timeout, load shedding) fails with, as an
+/// [`ApiError`].
+pub(crate) fn from_middleware(err: tower::BoxError, timeout_seconds: f64) -> ApiError {
+    if err.is::<tower::timeout::error::Elapsed>() {
+        ApiError::Timeout(timeout_seconds)
+    } else if err.is::<tower::load_shed::error::Overloaded>() {
+        ApiError::Overloaded
+    } else {
+        ApiError::Internal(format!("middleware: {err}"))
+    }
+}
+
+/// A panic in a handler, as a 500 (the payload goes to the log).
+pub(crate) fn from_panic(payload: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    let what = payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())
+        .unwrap_or("a non-string payload");
+    ApiError::Internal(format!("handler panicked: {what}")).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn middleware_errors_map_to_their_codes() {
+        let elapsed: tower::BoxError = Box::new(tower::timeout::error::Elapsed::new());
+        assert_eq!(from_middleware(elapsed, 10.0), ApiError::Timeout(10.0));
+        let shed: tower::BoxError = Box::new(tower::load_shed::error::Overloaded::new());
+        assert_eq!(from_middleware(shed, 10.0), ApiError::Overloaded);
+        let other: tower::BoxError = "boom".into();
+        assert_eq!(from_middleware(other, 10.0).code(), "internal");
+    }
+
+    #[test]
+    fn internal_details_stay_out_of_the_message() {
+        let e = ApiError::Internal("secret path /x".into());
+        assert_eq!(e.to_string(), "internal server error");
+        assert_eq!(e.details(), json!({}));
+    }
+}

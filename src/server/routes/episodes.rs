@@ -1,0 +1,81 @@
+//! `/v1/episodes`: start, act on, read and end episodes.
+
+use axum::extract::State;
+use axum::http::{StatusCode, header};
+use axum::response::IntoResponse;
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::Rng;
+use crate::server::domain::{Budget, EpisodeId};
+use crate::server::error::ApiError;
+use crate::server::extract;
+use crate::server::state::AppState;
+use crate::server::store::{Acted, EpisodeView};
+
+pub(super) fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/episodes", post(episodes_create))
+        .route("/v1/episodes/{id}", get(episodes_get).delete(episodes_delete))
+        .route("/v1/episodes/{id}/act", post(episodes_act))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CreateBody {
+    budget: Budget,
+    /// Without one, a fresh seed is drawn (and returned).
+    seed: Option<u64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActBody {
+    state: Vec<f64>,
+    /// The step this act is for: makes retries safe.
+    step: Option<u64>,
+}
+
+#[derive(Debug, Serialize)]
+struct ActResponse {
+    episode_id: EpisodeId,
+    #[serde(flatten)]
+    acted: Acted,
+}
+
+/// 201 with the episode (as `GET` shows it) and its `Location`.
+async fn episodes_create(
+    State(app): State<AppState>,
+    extract::Json(body): extract::Json<CreateBody>,
+) -> Result<impl IntoResponse, ApiError> {
+    let episode = app.store.start(body.budget, body.seed)?;
+    let location = format!("/v1/episodes/{}", episode.episode_id);
+    Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(episode)))
+}
+
+/// The draw of step `k` comes from stream `k` of the episode's seed, so the
+/// same seed and states give the same actions, in any process.
+async fn episodes_act(
+    State(app): State<AppState>,
+    id: EpisodeId,
+    extract::Json(body): extract::Json<ActBody>,
+) -> Result<Json<ActResponse>, ApiError> {
+    let policy = &app.policy;
+    // A bad state is refused before it can touch the episode.
+    policy.check(&body.state, 0.0)?;
+    let acted = app.store.act(id, &body.state, body.step, |budget, seed, step| {
+        let mut rng = Rng::stream(seed, step);
+        Ok(policy.act(&body.state, budget, app.settings.mode, &mut rng)?)
+    })?;
+    Ok(Json(ActResponse { episode_id: id, acted }))
+}
+
+async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<Json<EpisodeView>, ApiError> {
+    Ok(Json(app.store.get(id)?))
+}
+
+async fn episodes_delete(State(app): State<AppState>, id: EpisodeId) -> Result<StatusCode, ApiError> {
+    app.store.end(id)?;
+    Ok(StatusCode::NO_CONTENT)
+}

@@ -1,0 +1,133 @@
+//! What every handler shares: one cloneable struct of `Arc`s.
+
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use serde::Serialize;
+
+use super::config::{ServerError, Settings};
+use super::store::{EpisodeStore, StoreConfig};
+use crate::dataset::Summary;
+use crate::model::Model;
+use crate::params::{Algorithm, BudgetMode};
+use crate::policy::{BudgetedPolicy, Mode};
+use crate::regressor::ForestParams;
+
+/// The server's shared state.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    pub(crate) policy: Arc<BudgetedPolicy>,
+    pub(crate) store: Arc<EpisodeStore>,
+    pub(crate) settings: Arc<Settings>,
+    /// The `GET /v1/model` body, rendered once.
+    pub(crate) model_json: Bytes,
+    fingerprint: Arc<str>,
+}
+
+impl AppState {
+    /// Checks `settings` and prepares to serve `model`.
+    pub fn new(model: Model, settings: Settings) -> Result<AppState, ServerError> {
+        settings.check()?;
+        let fingerprint = model.fingerprint()?;
+        let view = ModelView::new(&model, &fingerprint, settings.mode);
+        let model_json = serde_json::to_vec(&view)
+            .map_err(|e| ServerError::Config(format!("cannot render the model description: {e}")))?;
+        let store = EpisodeStore::new(
+            StoreConfig {
+                ttl: settings.episode_ttl,
+                max_episodes: settings.max_episodes,
+                sweep_every: settings.sweep_every,
+            },
+            &fingerprint,
+        );
+        Ok(AppState {
+            policy: Arc::new(model.policy),
+            store: Arc::new(store),
+            settings: Arc::new(settings),
+            model_json: Bytes::from(model_json),
+            fingerprint: fingerprint.into(),
+        })
+    }
+
+    /// The served model's fingerprint (its `model_version`).
+    pub fn fingerprint(&self) -> &str {
+        &self.fingerprint
+    }
+
+    /// The server's settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The episode store.
+    pub fn store(&self) -> &EpisodeStore {
+        &self.store
+    }
+}
+
+/// `GET /v1/model`.
+#[derive(Debug, Serialize)]
+struct ModelView<'a> {
+    model_version: &'a str,
+    fingerprint: &'a str,
+    state_dim: usize,
+    actions: &'a [String],
+    budget_grid: &'a [f64],
+    budget_max: f64,
+    algorithm: Algorithm,
+    gamma: f64,
+    gamma_c: f64,
+    lambda: f64,
+    /// The execution mode of every decision of this server.
+    mode: Mode,
+    training: TrainingView<'a>,
+}
+
+#[derive(Debug, Serialize)]
+struct TrainingView<'a> {
+    bftq_version: &'a str,
+    iterations: usize,
+    converged: bool,
+    total_seconds: f64,
+    /// Bellman residuals of Q_r and Q_c at the last iteration.
+    final_residual_r: Option<f64>,
+    final_residual_c: Option<f64>,
+    data_fingerprint: &'a str,
+    data_summary: &'a Summary,
+    budget_mode: BudgetMode,
+    regressor: &'a ForestParams,
+    seed: u64,
+}
+
+impl<'a> ModelView<'a> {
+    fn new(model: &'a Model, fingerprint: &'a str, mode: Mode) -> Self {
+        let (info, policy) = (&model.info, &model.policy);
+        let last = info.report.iterations.last();
+        ModelView {
+            model_version: fingerprint,
+            fingerprint,
+            state_dim: policy.state_dim(),
+            actions: policy.action_names(),
+            budget_grid: policy.grid(),
+            budget_max: policy.budget_max(),
+            algorithm: policy.algorithm(),
+            gamma: info.params.gamma,
+            gamma_c: info.params.gamma_c,
+            lambda: info.params.lambda,
+            mode,
+            training: TrainingView {
+                bftq_version: &info.bftq_version,
+                iterations: info.report.iterations.len(),
+                converged: info.report.converged,
+                total_seconds: info.report.total_s,
+                final_residual_r: last.map(|r| r.residual_r),
+                final_residual_c: last.map(|r| r.residual_c),
+                data_fingerprint: &info.data_fingerprint,
+                data_summary: &info.data_summary,
+                budget_mode: info.params.budget_mode,
+                regressor: &info.params.regressor,
+                seed: info.params.seed,
+            },
+        }
+    }
+}

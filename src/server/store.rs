@@ -1,0 +1,379 @@
+//! The episode store: live episodes, their budget chain, expiry and limits.
+//!
+//! Locking, hidden behind [`EpisodeStore::start`], [`act`](EpisodeStore::act),
+//! [`get`](EpisodeStore::get) and [`end`](EpisodeStore::end):
+//! - a fixed set of shards, each a `Mutex<HashMap>` from id to episode, held
+//!   only to find, insert or remove an entry;
+//! - one `Mutex` per episode, held for the whole of an act (the policy call
+//!   included, tens of µs), so acts on one episode are serialized while acts
+//!   on different episodes never wait for each other;
+//! - never two at once, except that the sweeper, holding a shard, *tries* an
+//!   episode's lock and skips it if busy (a busy episode is in use, not idle),
+//!   so there is no lock order to get wrong. No lock is held across `.await`:
+//!   nothing here is async.
+//!
+//! Lifetimes: an episode expires when unused (created, acted on, retried or
+//! ended) for longer than the TTL: the sweeper removes it, and any access
+//! finding it expired removes it too. `--max-episodes` caps *live* episodes;
+//! an ended one stops counting at once, and is kept as ended until its TTL so
+//! that later calls get 409 rather than 404; at most another `max_episodes`
+//! ended episodes are kept, beyond which an ended episode is forgotten at
+//! once (later calls get 404).
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError, TryLockError};
+use std::time::{Duration, Instant, SystemTime};
+
+use serde::{Serialize, Serializer};
+
+use super::domain::{Budget, Entropy, EpisodeId, rfc3339};
+use super::error::ApiError;
+use crate::policy::Decision;
+
+const SHARDS: usize = 64;
+
+/// Limits of the store.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoreConfig {
+    /// Idle time after which an episode is forgotten.
+    pub ttl: Duration,
+    /// Live episodes at most.
+    pub max_episodes: usize,
+    /// How often the background sweeper looks for expired episodes.
+    pub sweep_every: Duration,
+}
+
+/// An episode as `GET /v1/episodes/{id}` shows it (times in RFC 3339, UTC).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeView {
+    pub episode_id: EpisodeId,
+    /// The budget the next act is decided with.
+    pub budget: f64,
+    /// The next step (the number of acts so far).
+    pub step: u64,
+    pub ended: bool,
+    pub seed: u64,
+    /// The fingerprint of the model the episode runs on.
+    #[serde(serialize_with = "as_str")]
+    pub model_version: Arc<str>,
+    #[serde(serialize_with = "as_rfc3339")]
+    pub created_at: SystemTime,
+    #[serde(serialize_with = "as_rfc3339")]
+    pub last_used_at: SystemTime,
+}
+
+fn as_str<S: Serializer>(v: &Arc<str>, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(v)
+}
+
+fn as_rfc3339<S: Serializer>(t: &SystemTime, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&rfc3339(*t))
+}
+
+/// One act: the budget it was decided with, its step and the decision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Acted {
+    /// The episode's budget before this act.
+    pub budget: f64,
+    /// 0-based.
+    pub step: u64,
+    #[serde(flatten)]
+    pub decision: Decision,
+}
+
+#[derive(Debug)]
+struct Episode {
+    budget: f64,
+    step: u64,
+    seed: u64,
+    model_version: Arc<str>,
+    created_at: SystemTime,
+    last_used_at: SystemTime,
+    last_used: Instant,
+    ended: bool,
+    /// Removed from the store (expired or forgotten): an act that found the
+    /// entry just before must not use it.
+    gone: bool,
+    /// The last act and its state, to answer a retry of its step.
+    last: Option<(Vec<f64>, Acted)>,
+}
+
+impl Episode {
+    fn expired(&self, now: Instant, ttl: Duration) -> bool {
+        now.saturating_duration_since(self.last_used) > ttl
+    }
+
+    fn touch(&mut self, now: Instant) {
+        self.last_used = now;
+        self.last_used_at = SystemTime::now();
+    }
+
+    /// Decides the next step and moves the budget chain on.
+    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Acted, ApiError>
+    where
+        F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
+    {
+        let decision = decide(self.budget, self.seed, self.step)?;
+        let acted = Acted {
+            budget: self.budget,
+            step: self.step,
+            decision,
+        };
+        self.budget = acted.decision.next_budget;
+        self.step += 1;
+        self.last = Some((state.to_vec(), acted.clone()));
+        self.touch(now);
+        Ok(acted)
+    }
+
+    /// An act for a `step` other than the next: the last act again if it is
+    /// a retry of it (same step, same state), else a conflict.
+    fn replay(&mut self, step: u64, state: &[f64], now: Instant) -> Result<Acted, ApiError> {
+        let next = self.step;
+        let conflict = |message: String| ApiError::StepConflict {
+            expected: next,
+            found: step,
+            message,
+        };
+        match &self.last {
+            Some((s, acted)) if acted.step == step && s == state => {
+                let acted = acted.clone();
+                self.touch(now);
+                Ok(acted)
+            }
+            Some((_, acted)) if acted.step == step => {
+                Err(conflict(format!("step {step} was already played with another state")))
+            }
+            _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
+            _ => Err(conflict(format!(
+                "step {step} is stale: the next step is {next}, and only the last one can be retried"
+            ))),
+        }
+    }
+
+    fn view(&self, id: EpisodeId) -> EpisodeView {
+        EpisodeView {
+            episode_id: id,
+            budget: self.budget,
+            step: self.step,
+            ended: self.ended,
+            seed: self.seed,
+            model_version: self.model_version.clone(),
+            created_at: self.created_at,
+            last_used_at: self.last_used_at,
+        }
+    }
+}
+
+type Shard = Mutex<HashMap<EpisodeId, Arc<Mutex<Episode>>>>;
+
+/// Every episode of a server.
+#[derive(Debug)]
+pub struct EpisodeStore {
+    shards: Box<[Shard]>,
+    live: AtomicUsize,
+    ended: AtomicUsize,
+    config: StoreConfig,
+    model_version: Arc<str>,
+    entropy: Entropy,
+    last_sweep: Mutex<Instant>,
+}
+
+/// A poisoned lock only means a panic elsewhere; episodes are changed only
+/// after their decision succeeded, so what the lock guards is still whole.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+fn try_lock<T>(m: &Mutex<T>) -> Option<MutexGuard<'_, T>> {
+    match m.try_lock() {
+        Ok(g) => Some(g),
+        Err(TryLockError::Poisoned(p)) => Some(p.into_inner()),
+        Err(TryLockError::WouldBlock) => None,
+    }
+}
+
+impl EpisodeStore {
+    /// An empty store whose episodes run on the model `model_version`.
+    pub fn new(config: StoreConfig, model_version: &str) -> Self {
+        EpisodeStore {
+            shards: (0..SHARDS).map(|_| Mutex::new(HashMap::new())).collect(),
+            live: AtomicUsize::new(0),
+            ended: AtomicUsize::new(0),
+            config,
+            model_version: model_version.into(),
+            entropy: Entropy::from_os(),
+            last_sweep: Mutex::new(Instant::now()),
+        }
+    }
+
+    /// The store's limits.
+    pub fn config(&self) -> &StoreConfig {
+        &self.config
+    }
+
+    /// Live (not ended, not expired-and-swept) episodes.
+    pub fn live(&self) -> usize {
+        self.live.load(Ordering::Acquire)
+    }
+
+    /// A seed for a request that gave none.
+    pub fn fresh_seed(&self) -> u64 {
+        self.entropy.rng().next_u64()
+    }
+
+    /// Starts an episode with `budget`, and `seed` or a fresh one.
+    pub fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, ApiError> {
+        self.reserve()?;
+        let mut rng = self.entropy.rng();
+        let seed = seed.unwrap_or_else(|| rng.next_u64());
+        let now = SystemTime::now();
+        let episode = Episode {
+            budget: budget.get(),
+            step: 0,
+            seed,
+            model_version: self.model_version.clone(),
+            created_at: now,
+            last_used_at: now,
+            last_used: Instant::now(),
+            ended: false,
+            gone: false,
+            last: None,
+        };
+        loop {
+            let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));
+            let mut shard = lock(&self.shards[id.shard(SHARDS)]);
+            if let std::collections::hash_map::Entry::Vacant(slot) = shard.entry(id) {
+                let view = episode.view(id);
+                slot.insert(Arc::new(Mutex::new(episode)));
+                return Ok(view);
+            }
+        }
+    }
+
+    /// Acts on episode `id` at `state`: `decide(budget, seed, step)` makes the
+    /// decision, under the episode's lock. With `step`, the act must be the
+    /// next step, or a retry of the last one with the same state (which
+    /// returns the same act and changes nothing).
+    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, ApiError>
+    where
+        F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
+    {
+        self.with_episode(id, |ep, now| {
+            if ep.ended {
+                return Err(ApiError::EpisodeEnded(id));
+            }
+            match step {
+                Some(step) if step != ep.step => ep.replay(step, state, now),
+                _ => ep.advance(state, now, decide),
+            }
+        })
+    }
+
+    /// The episode `id` (reading it does not count as using it).
+    pub fn get(&self, id: EpisodeId) -> Result<EpisodeView, ApiError> {
+        self.with_episode(id, |ep, _| Ok(ep.view(id)))
+    }
+
+    /// Ends episode `id`.
+    pub fn end(&self, id: EpisodeId) -> Result<(), ApiError> {
+        self.with_episode(id, |ep, now| {
+            if ep.ended {
+                return Err(ApiError::EpisodeEnded(id));
+            }
+            ep.ended = true;
+            ep.last = None;
+            ep.touch(now);
+            self.live.fetch_sub(1, Ordering::AcqRel);
+            let max = self.config.max_episodes;
+            if self
+                .ended
+                .fetch_update(Ordering::AcqRel, Ordering::Acquire, |c| (c < max).then_some(c + 1))
+                .is_err()
+            {
+                ep.gone = true; // no room to remember it
+            }
+            Ok(())
+        })
+    }
+
+    /// Removes expired episodes; returns how many.
+    pub fn sweep(&self) -> usize {
+        *lock(&self.last_sweep) = Instant::now();
+        let (now, ttl) = (Instant::now(), self.config.ttl);
+        let mut removed = 0;
+        for shard in self.shards.iter() {
+            lock(shard).retain(|_, entry| {
+                let Some(mut ep) = try_lock(entry) else {
+                    return true;
+                };
+                if !ep.gone && ep.expired(now, ttl) {
+                    self.retire(&mut ep);
+                    removed += 1;
+                }
+                !ep.gone
+            });
+        }
+        removed
+    }
+
+    /// Takes a live-episode slot, sweeping first if the cap is reached (at
+    /// most once a second, so a flood of refused creates cannot keep the
+    /// shards busy).
+    fn reserve(&self) -> Result<(), ApiError> {
+        let max = self.config.max_episodes;
+        let take = || {
+            self.live
+                .fetch_update(Ordering::AcqRel, Ordering::Acquire, |c| (c < max).then_some(c + 1))
+                .is_ok()
+        };
+        if take() {
+            return Ok(());
+        }
+        let due = try_lock(&self.last_sweep)
+            .is_some_and(|last| last.elapsed() >= self.config.sweep_every.min(Duration::from_secs(1)));
+        if due && self.sweep() > 0 && take() {
+            return Ok(());
+        }
+        Err(ApiError::TooManyEpisodes(max))
+    }
+
+    /// Runs `f` on episode `id` under its lock, after the lazy expiry check;
+    /// removes the entry afterwards if it is gone.
+    fn with_episode<R>(
+        &self,
+        id: EpisodeId,
+        f: impl FnOnce(&mut Episode, Instant) -> Result<R, ApiError>,
+    ) -> Result<R, ApiError> {
+        let unknown = || ApiError::UnknownEpisode(id.to_string());
+        let shard = &self.shards[id.shard(SHARDS)];
+        let entry = lock(shard).get(&id).cloned().ok_or_else(unknown)?;
+        let mut ep = lock(&entry);
+        let now = Instant::now();
+        if !ep.gone && ep.expired(now, self.config.ttl) {
+            self.retire(&mut ep);
+        }
+        let result = if ep.gone { Err(unknown()) } else { f(&mut ep, now) };
+        let gone = ep.gone;
+        drop(ep);
+        if gone {
+            let mut map = lock(shard);
+            if map.get(&id).is_some_and(|e| Arc::ptr_eq(e, &entry)) {
+                map.remove(&id);
+            }
+        }
+        result
+    }
+
+    /// Marks an expired episode gone and frees its slot (exactly once: only
+    /// under its lock, and only if not gone yet).
+    fn retire(&self, ep: &mut Episode) {
+        ep.gone = true;
+        let counter = if ep.ended { &self.ended } else { &self.live };
+        counter.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+#[cfg(test)]
+mod tests;

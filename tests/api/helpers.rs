@@ -1,0 +1,192 @@
+//! A real server on 127.0.0.1:0 per test, and a client for it.
+
+use std::net::SocketAddr;
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use bftq::env::{World, generate};
+use bftq::model::Model;
+use bftq::params::TrainParams;
+use bftq::regressor::ForestParams;
+use bftq::server::{AppState, ServerError, Settings, run};
+use reqwest::StatusCode;
+use reqwest::header::HeaderMap;
+use serde_json::{Value, json};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+/// A small BFTQ model of the paper's 5x5 world, trained once per test binary.
+pub fn model() -> &'static Model {
+    static MODEL: OnceLock<Model> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let world = World::paper_5x5();
+        let batch = generate(&world, 3000, 1);
+        let params = TrainParams {
+            regressor: ForestParams {
+                trees: 5,
+                ..Default::default()
+            },
+            iterations: 8,
+            action_names: Some(vec!["move_right".into(), "move_bottom".into(), "dont_move".into()]),
+            ..Default::default()
+        };
+        Model::train(&batch, params, &mut ()).unwrap()
+    })
+}
+
+/// Settings for tests: the defaults of `bftq serve`.
+pub fn settings() -> Settings {
+    Settings::default()
+}
+
+/// A running server and a client.
+#[derive(Debug)]
+pub struct TestApp {
+    pub addr: SocketAddr,
+    pub client: reqwest::Client,
+    shutdown: Option<oneshot::Sender<()>>,
+    server: Option<JoinHandle<Result<(), ServerError>>>,
+}
+
+/// An answer: status, headers and the body as JSON (`Null` when empty).
+#[derive(Debug)]
+pub struct Answer {
+    pub status: StatusCode,
+    pub headers: HeaderMap,
+    pub body: Value,
+}
+
+impl Answer {
+    /// Asserts an error answer of CONTRACTS §4 with this status and code.
+    pub fn assert_error(&self, status: StatusCode, code: &str) -> &Value {
+        assert_eq!(self.status, status, "{}", self.body);
+        let error = &self.body["error"];
+        assert_eq!(error["code"], code, "{}", self.body);
+        assert!(
+            error["message"].as_str().is_some_and(|m| !m.is_empty()),
+            "{}",
+            self.body
+        );
+        assert!(error["details"].is_object(), "{}", self.body);
+        &error["details"]
+    }
+
+    /// Asserts a 422 naming `field`.
+    pub fn assert_invalid(&self, field: &str) {
+        let details = self.assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_value");
+        assert_eq!(details["field"], field, "{}", self.body);
+    }
+}
+
+pub async fn spawn_app() -> TestApp {
+    spawn_app_with(settings()).await
+}
+
+pub async fn spawn_app_with(settings: Settings) -> TestApp {
+    let state = AppState::new(model().clone(), settings).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (tx, rx) = oneshot::channel::<()>();
+    let server = tokio::spawn(run(listener, state, async {
+        let _ = rx.await;
+    }));
+    TestApp {
+        addr,
+        client: reqwest::Client::builder()
+            .timeout(Duration::from_secs(20))
+            .build()
+            .unwrap(),
+        shutdown: Some(tx),
+        server: Some(server),
+    }
+}
+
+impl TestApp {
+    pub fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+
+    pub async fn send(&self, request: reqwest::RequestBuilder) -> Answer {
+        let response = request.send().await.unwrap();
+        let status = response.status();
+        let headers = response.headers().clone();
+        let bytes = response.bytes().await.unwrap();
+        let body = if bytes.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("not JSON ({e}): {bytes:?}"))
+        };
+        Answer { status, headers, body }
+    }
+
+    pub async fn get(&self, path: &str) -> Answer {
+        self.send(self.client.get(self.url(path))).await
+    }
+
+    pub async fn delete(&self, path: &str) -> Answer {
+        self.send(self.client.delete(self.url(path))).await
+    }
+
+    pub async fn post(&self, path: &str, body: &Value) -> Answer {
+        self.send(self.client.post(self.url(path)).json(body)).await
+    }
+
+    /// POSTs `body` as it is, not necessarily JSON.
+    pub async fn post_raw(&self, path: &str, body: &str) -> Answer {
+        let request = self
+            .client
+            .post(self.url(path))
+            .header("content-type", "application/json")
+            .body(body.to_string());
+        self.send(request).await
+    }
+
+    /// Starts an episode; returns its id.
+    pub async fn create_episode(&self, budget: f64, seed: Option<u64>) -> String {
+        let a = self
+            .post("/v1/episodes", &json!({ "budget": budget, "seed": seed }))
+            .await;
+        assert_eq!(a.status, StatusCode::CREATED, "{}", a.body);
+        a.body["episode_id"].as_str().unwrap().to_string()
+    }
+
+    pub async fn act(&self, id: &str, state: &[f64], step: Option<u64>) -> Answer {
+        let mut body = json!({ "state": state });
+        if let Some(step) = step {
+            body["step"] = json!(step);
+        }
+        self.post(&format!("/v1/episodes/{id}/act"), &body).await
+    }
+
+    /// Stops the server and waits for it to finish draining.
+    pub async fn stop(mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        if let Some(server) = self.server.take() {
+            let done = tokio::time::timeout(Duration::from_secs(10), server).await;
+            assert!(matches!(done, Ok(Ok(Ok(())))), "server did not stop cleanly: {done:?}");
+        }
+    }
+}
+
+/// Polls `check` every 20 ms until it holds, for at most `limit`.
+pub async fn eventually<F, Fut>(limit: Duration, mut check: F) -> bool
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    let deadline = tokio::time::Instant::now() + limit;
+    while tokio::time::Instant::now() < deadline {
+        if check().await {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    false
+}
+
+/// The states of a short walk through the 5x5 world.
+pub fn states() -> Vec<[f64; 2]> {
+    vec![[0.0, 0.0], [1.0, 0.2], [1.1, 1.3], [2.0, 2.5], [3.2, 2.9], [3.9, 3.1]]
+}

@@ -1,0 +1,13 @@
+//! The HTTP API (CONTRACTS §4) against a real server: one test binary.
+
+#![allow(clippy::unwrap_used, reason = "a failing test should panic")]
+
+mod helpers;
+
+mod determinism;
+mod episodes;
+mod errors;
+mod lifetime;
+mod limits;
+mod process;
+mod routes;

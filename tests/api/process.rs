@@ -1,0 +1,116 @@
+//! `bftq serve` as a real process: start, answer, stop on SIGTERM; bad
+//! settings exit at once with one line.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn bftq() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_bftq"));
+    for var in ["BFTQ_MODEL", "BFTQ_ADDR", "BFTQ_MODE", "BFTQ_WORKERS", "BFTQ_LOG"] {
+        c.env_remove(var);
+    }
+    c
+}
+
+/// Waits for `child` to exit, for at most `limit`.
+fn wait(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if let Some(status) = child.try_wait().unwrap() {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    None
+}
+
+/// The test model in a file (the directory goes when dropped).
+fn saved_model() -> (tempfile::TempDir, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.bftq");
+    crate::helpers::model().save(&path).unwrap();
+    let path = path.to_str().unwrap().to_string();
+    (dir, path)
+}
+
+#[tokio::test]
+async fn serve_answers_and_stops_cleanly_on_sigterm() {
+    let (_dir, path) = saved_model();
+    let mut child = bftq()
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
+        .env("BFTQ_MODEL", &path)
+        .env("BFTQ_EPISODE_TTL", "60")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line
+        .strip_prefix("listening on http://")
+        .and_then(|rest| rest.split_whitespace().next())
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    let fingerprint = crate::helpers::model().fingerprint().unwrap();
+    assert!(line.contains(&format!("model {fingerprint}")), "{line}");
+
+    let client = reqwest::Client::new();
+    let health = client.get(format!("http://{addr}/health")).send().await.unwrap();
+    assert_eq!(health.status(), reqwest::StatusCode::OK);
+    let model: serde_json::Value = client
+        .get(format!("http://{addr}/v1/model"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(model["state_dim"], 2);
+    assert_eq!(
+        model["actions"],
+        serde_json::json!(["move_right", "move_bottom", "dont_move"])
+    );
+
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = wait(&mut child, Duration::from_secs(10)).expect("no exit 10 s after SIGTERM");
+    assert!(status.success(), "{status:?}");
+}
+
+fn fails_with_one_line(args: &[&str], expected: &str) {
+    let out = bftq().args(args).stdout(Stdio::null()).output().unwrap();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains(expected), "{stderr}");
+}
+
+#[test]
+fn a_bad_model_or_address_exits_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.bftq");
+    std::fs::write(&junk, b"not a model").unwrap();
+    let junk = junk.to_str().unwrap();
+    fails_with_one_line(&["serve", "--model", junk, "--addr", "127.0.0.1:0"], "not a bftq model");
+    fails_with_one_line(&["serve", "--model", "/nonexistent/m.bftq"], "/nonexistent/m.bftq");
+    let (_dir, good) = saved_model();
+    let no_address = ["serve", "--model", &good, "--addr", "no-such-address"];
+    fails_with_one_line(&no_address, "cannot listen on no-such-address");
+    let no_room = [
+        "serve",
+        "--model",
+        &good,
+        "--addr",
+        "127.0.0.1:0",
+        "--max-episodes",
+        "0",
+    ];
+    fails_with_one_line(&no_room, "max episodes");
+}
