@@ -227,9 +227,12 @@ fn simulated_one_step_policy_collects_the_lp_value() {
     assert!(exact < q * q - 0.1);
 }
 
-/// Several noisy steps on a small world: now the state is snapped to the
-/// lattice between steps. The gap between the LP and the simulation was
-/// measured at 0.00x here (spacing 0.25); 0.03 leaves a wide margin.
+/// Several noisy steps on a small world: now the continuous state is
+/// snapped to the lattice between steps, and the lattice dynamics are only
+/// an approximation. Measured with 200,000 episodes (examples/optimum.rs on
+/// this world), the simulated policy is within 0.003 of the LP reward and
+/// 0.0011 of its cost at every budget here; 0.01 on top of the Monte Carlo
+/// error of 10,000 episodes leaves a margin of 3x or more.
 #[test]
 fn simulated_multi_step_policy_stays_close_to_the_lp() {
     let w = world(3, disc(2.0, 2.0, 0.5), vec![disc(1.0, 1.0, 0.5)], 0.25, 6);
@@ -239,16 +242,20 @@ fn simulated_multi_step_policy_stays_close_to_the_lp() {
         episodes: 10_000,
         seed: 5,
     };
-    let report = optimum(&w, &[0.0, 0.05, 0.1, 0.3], &params).unwrap();
+    let report = optimum(&w, &[0.0, 0.01, 0.02, 0.05], &params).unwrap();
+    let values: Vec<(f64, f64)> = report.points.iter().map(|p| (p.lp_reward, p.lp_cost)).collect();
+    assert_frontier_shape(&[0.0, 0.01, 0.02, 0.05], &values);
     for p in &report.points {
         let s = &p.simulated;
         assert!(p.lp_cost <= p.budget + 1e-7, "{p:?}");
         assert!(
-            (s.reward_mean - p.lp_reward).abs() <= 2.0 * s.reward_ci95 + 0.03,
+            (s.reward_mean - p.lp_reward).abs() <= 2.0 * s.reward_ci95 + 0.01,
             "{p:?}"
         );
-        assert!(s.cost_mean <= p.budget + 2.0 * s.cost_ci95 + 0.03, "{p:?}");
+        assert!((s.cost_mean - p.lp_cost).abs() <= 2.0 * s.cost_ci95 + 0.01, "{p:?}");
+        assert!(p.fallback_rate < 0.01, "{p:?}");
     }
+    assert!(values[3].0 > 0.9, "{values:?}");
 }
 
 #[test]
@@ -271,6 +278,9 @@ fn paper_world_frontier_is_non_decreasing_and_concave() {
     }
     assert_frontier_shape(&budgets, &values);
     assert!(values[6].0 > 0.5, "{values:?}");
+    let lattice = Lattice::new(&w, 0.5, 5).unwrap();
+    let dual = dual_value(&lattice, 0.1);
+    assert!((values[2].0 - dual).abs() < 1e-5, "LP {} vs dual {dual}", values[2].0);
     // The largest budgets are not binding: their solve is reused.
     assert!(report.points[6].reused, "{:?}", report.points[6]);
 }

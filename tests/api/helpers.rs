@@ -83,7 +83,11 @@ pub async fn spawn_app() -> TestApp {
 }
 
 pub async fn spawn_app_with(settings: Settings) -> TestApp {
-    let state = AppState::new(model().clone(), settings).unwrap();
+    spawn_app_with_model(model().clone(), settings).await
+}
+
+pub async fn spawn_app_with_model(model: Model, settings: Settings) -> TestApp {
+    let state = AppState::new(model, settings).unwrap();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (tx, rx) = oneshot::channel::<()>();

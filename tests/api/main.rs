@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod controller;
 mod determinism;
 mod episodes;
 mod errors;
