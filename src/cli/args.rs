@@ -34,6 +34,8 @@ pub enum Command {
     Eval(EvalArgs),
     /// Write a random 2-D world as JSON.
     World(WorldArgs),
+    /// Check that a server answers GET /health with 200 (for container health checks).
+    Health(HealthArgs),
     /// Serve a model over HTTP (the v1 API).
     Serve(crate::server::ServeArgs),
     /// Reproduce the paper's experiments (Fig. 6, 7, 8).
@@ -177,6 +179,17 @@ pub struct EvalArgs {
     /// Also write a reward-versus-cost SVG plot.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+}
+
+/// `bftq health`.
+#[derive(Debug, Args)]
+pub struct HealthArgs {
+    /// The server's address (an unspecified host such as 0.0.0.0 is asked on 127.0.0.1).
+    #[arg(long, env = "BFTQ_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: String,
+    /// Seconds to wait for the answer.
+    #[arg(long, default_value_t = 3)]
+    pub timeout: u64,
 }
 
 /// `bftq world`.

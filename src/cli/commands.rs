@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, InspectArgs, TrainArgs, WorldArgs};
+use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, HealthArgs, InspectArgs, TrainArgs, WorldArgs};
 use super::progress::TrainProgress;
 use crate::dataset::{read_csv, write_csv};
 use crate::env::{World, default_hole_count, generate};
@@ -23,6 +23,7 @@ pub fn run(command: Command) -> Result<()> {
         Command::Inspect(a) => inspect_cmd(a),
         Command::Eval(a) => eval_cmd(a),
         Command::World(a) => world_cmd(a),
+        Command::Health(a) => health_cmd(a),
         Command::Serve(a) => Ok(crate::server::serve(a)?),
         Command::Experiment(a) => super::experiment::run(a),
     }
@@ -225,4 +226,39 @@ fn world_cmd(a: WorldArgs) -> Result<()> {
         None => say!("{json}"),
     }
     Ok(())
+}
+
+/// GET /health over a plain TCP connection: the container image has no
+/// curl, and the binary needs no HTTP client for one request.
+fn health_cmd(a: HealthArgs) -> Result<()> {
+    use std::io::Read;
+    use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
+    use std::time::Duration;
+    let mut addr: SocketAddr = a
+        .addr
+        .to_socket_addrs()
+        .with_context(|| format!("address {}", a.addr))?
+        .next()
+        .with_context(|| format!("address {} resolves to nothing", a.addr))?;
+    if addr.ip().is_unspecified() {
+        addr.set_ip(if addr.is_ipv4() {
+            std::net::Ipv4Addr::LOCALHOST.into()
+        } else {
+            std::net::Ipv6Addr::LOCALHOST.into()
+        });
+    }
+    let timeout = Duration::from_secs(a.timeout.max(1));
+    let mut stream = TcpStream::connect_timeout(&addr, timeout).with_context(|| format!("connect to {addr}"))?;
+    stream.set_read_timeout(Some(timeout))?;
+    stream.set_write_timeout(Some(timeout))?;
+    write!(stream, "GET /health HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n")?;
+    let mut answer = Vec::new();
+    stream.read_to_end(&mut answer).with_context(|| format!("read from {addr}"))?;
+    let status_line = String::from_utf8_lossy(&answer).lines().next().unwrap_or_default().to_string();
+    if status_line.split_whitespace().nth(1) == Some("200") {
+        say!("ok: {addr} answered {status_line}");
+        Ok(())
+    } else {
+        bail!("{addr} answered {status_line:?}, not 200")
+    }
 }
