@@ -17,6 +17,8 @@ pub enum Error {
     #[error(transparent)]
     Env(#[from] crate::env::EnvError),
     #[error(transparent)]
+    Optimum(#[from] crate::optimum::OptimumError),
+    #[error(transparent)]
     Policy(#[from] crate::policy::PolicyError),
     #[error("{context}: {source}")]
     Io {

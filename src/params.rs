@@ -88,6 +88,12 @@ pub struct TrainParams {
     /// Stop when the RMS change of the targets falls below this.
     pub tolerance: f64,
     pub budget_mode: BudgetMode,
+    /// Cross-fitted targets: the batch is split in two folds, each fold's
+    /// Q-functions are fitted on targets whose mixture is chosen by its own
+    /// Q and valued by the other fold's, so that the errors that make an
+    /// action look cheap are not the ones that value it (double Q-learning,
+    /// van Hasselt 2010). The final Q-functions are fitted on all rows.
+    pub cross_fit: bool,
     pub regressor: ForestParams,
     pub seed: u64,
     /// Number of actions (default: the largest index in the batch + 1).
@@ -112,6 +118,7 @@ impl Default for TrainParams {
             iterations: 15,
             tolerance: 1e-4,
             budget_mode: BudgetMode::Axis,
+            cross_fit: false,
             regressor: ForestParams::default(),
             seed: 0,
             actions: None,

@@ -182,3 +182,41 @@ fn generate_train_eval_on_the_built_in_world() {
     assert_eq!(rows[1]["episodes"], 200);
     assert!(std::fs::read_to_string(svg).unwrap().contains("<svg"));
 }
+
+#[test]
+fn config_file_then_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "b.csv", FIG1);
+    let config = write(
+        dir.path(),
+        "c.json",
+        r#"{"algo": "ftq", "lambda": 20, "regressor": {"kind": "tree", "min_leaf": 1}, "gamma": 1}"#,
+    );
+    let m = dir.path().join("m.bftq");
+    let (d, c, m) = (data.to_str().unwrap(), config.to_str().unwrap(), m.to_str().unwrap());
+    ok(&["train", "--data", d, "--out", m, "--config", c, "--quiet"]);
+    // λ = 20 makes the risky action (10 - 20 * 1 < 0) worse than the safe one.
+    assert_eq!(act(m, "1", 0.5, "fitted")["action"], 0);
+    ok(&["train", "--data", d, "--out", m, "--config", c, "--lambda", "5", "--quiet"]);
+    assert_eq!(act(m, "1", 0.5, "fitted")["action"], 1);
+    let info: Value = serde_json::from_str(&ok(&["inspect", "--model", m])).unwrap();
+    assert_eq!(info["algorithm"], "ftq");
+    assert_eq!(info["training"]["params"]["lambda"], 5.0);
+    let bad = write(dir.path(), "bad.json", r#"{"lamda": 5}"#);
+    let err = fails(&["train", "--data", d, "--out", m, "--config", bad.to_str().unwrap()]);
+    assert!(err.contains("lamda"), "{err}");
+}
+
+#[test]
+fn random_worlds_feed_the_generator() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, b) = (dir.path().join("w.json"), dir.path().join("b.csv"));
+    ok(&["world", "--size", "6", "--seed", "3", "--out", w.to_str().unwrap()]);
+    let world: Value = serde_json::from_str(&std::fs::read_to_string(&w).unwrap()).unwrap();
+    assert_eq!(world["size"], 6);
+    assert_eq!(world["holes"].as_array().unwrap().len(), 7); // 20% of 36 cells
+    ok(&["generate", "--world", w.to_str().unwrap(), "--transitions", "50", "--seed", "1", "--out", b.to_str().unwrap()]);
+    let text = std::fs::read_to_string(&b).unwrap();
+    assert_eq!(text.lines().count(), 51);
+    assert!(text.starts_with("state_0,state_1,action,reward,cost,next_state_0,next_state_1,done"));
+}

@@ -297,6 +297,11 @@ fn budgets_come_back_in_the_order_given() {
     let order: Vec<f64> = report.points.iter().map(|p| p.budget).collect();
     assert_eq!(order, vec![1.0, 0.0, 0.05]);
     assert!(report.points[1].lp_reward.abs() < 1e-7);
+    // The report is what `bftq optimum --json` prints.
+    let json: serde_json::Value = serde_json::to_value(&report).unwrap();
+    assert_eq!(json["points"][0]["budget"], 1.0);
+    assert!(json["points"][2]["simulated"]["reward_mean"].is_number());
+    assert_eq!(json["lp"]["variables"], 2);
 }
 
 #[test]

@@ -38,6 +38,8 @@ pub enum Command {
     Health(HealthArgs),
     /// Serve a model over HTTP (the v1 API).
     Serve(crate::server::ServeArgs),
+    /// The near-optimal reference frontier of a 2-D world (constrained-MDP LP).
+    Optimum(OptimumArgs),
     /// Reproduce the paper's experiments (Fig. 6, 7, 8).
     Experiment(super::experiment::ExperimentArgs),
 }
@@ -98,6 +100,9 @@ pub struct TrainArgs {
     /// How the budget reaches the regressor: axis (one output per grid budget) or feature (the paper's). [default: axis]
     #[arg(long)]
     pub budget_mode: Option<BudgetMode>,
+    /// Cross-fitted targets (double Q): two folds value each other's choices. [default: false]
+    #[arg(long)]
+    pub cross_fit: Option<bool>,
     /// tree (one CART tree) or extra-trees. [default: extra-trees]
     #[arg(long)]
     pub regressor: Option<RegressorKind>,
@@ -179,6 +184,33 @@ pub struct EvalArgs {
     /// Also write a reward-versus-cost SVG plot.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+}
+
+/// `bftq optimum`.
+#[derive(Debug, Args)]
+pub struct OptimumArgs {
+    /// World JSON; default: the built-in 5x5 world.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Comma-separated budgets.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.2,0.3,0.5,1")]
+    pub budgets: Vec<f64>,
+    /// Lattice spacing (snapped to divide size - 1). Finer is closer to the
+    /// continuous world and slower: 0.25 takes ~10 s per budget on 2 cores.
+    #[arg(long, default_value_t = 0.25)]
+    pub spacing: f64,
+    /// Odd sub-sampling of the goal and hole test within a lattice cell.
+    #[arg(long, default_value_t = 5)]
+    pub subsamples: usize,
+    /// Episodes simulating the LP policy in the continuous world, per budget.
+    #[arg(long, default_value_t = 2000)]
+    pub episodes: usize,
+    /// Seed of the simulation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `bftq health`.

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use super::args::{ActArgs, Command, EvalArgs, GenerateArgs, HealthArgs, InspectArgs, TrainArgs, WorldArgs};
+use super::args::{
+    ActArgs, Command, EvalArgs, GenerateArgs, HealthArgs, InspectArgs, OptimumArgs, TrainArgs, WorldArgs,
+};
 use super::progress::TrainProgress;
 use crate::dataset::{read_csv, write_csv};
 use crate::env::{World, default_hole_count, generate};
@@ -24,6 +26,7 @@ pub fn run(command: Command) -> Result<()> {
         Command::Eval(a) => eval_cmd(a),
         Command::World(a) => world_cmd(a),
         Command::Health(a) => health_cmd(a),
+        Command::Optimum(a) => optimum_cmd(a),
         Command::Serve(a) => Ok(crate::server::serve(a)?),
         Command::Experiment(a) => super::experiment::run(a),
     }
@@ -60,7 +63,7 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     macro_rules! set {
         ($($field:ident),+) => { $(if let Some(v) = a.$field.clone() { p.$field = v; })+ };
     }
-    set!(algo, lambda, gamma, gamma_c, budget_max, budget_steps, iterations, tolerance, budget_mode, seed);
+    set!(algo, lambda, gamma, gamma_c, budget_max, budget_steps, iterations, tolerance, budget_mode, cross_fit, seed);
     if let Some(v) = a.regressor {
         p.regressor.kind = v;
     }
@@ -261,4 +264,49 @@ fn health_cmd(a: HealthArgs) -> Result<()> {
     } else {
         bail!("{addr} answered {status_line:?}, not 200")
     }
+}
+
+fn optimum_cmd(a: OptimumArgs) -> Result<()> {
+    let world = load_world(a.world.as_deref())?;
+    let params = crate::optimum::OptimumParams {
+        spacing: a.spacing,
+        subsamples: a.subsamples,
+        episodes: a.episodes,
+        seed: a.seed,
+    };
+    eprintln!(
+        "solving {} budgets (the LP takes seconds per budget; finer spacings take longer)",
+        a.budgets.len()
+    );
+    let r = crate::optimum::optimum(&world, &a.budgets, &params)?;
+    if a.json {
+        say!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    say!(
+        "lattice spacing {:.4} ({} x {} points, horizon {}): {} variables, {} non-zeros",
+        r.spacing,
+        r.points_per_axis,
+        r.points_per_axis,
+        r.horizon,
+        r.lp.variables,
+        r.lp.nonzeros
+    );
+    say!(
+        "{:>8} {:>10} {:>10} {:>18} {:>18}",
+        "budget", "LP reward", "LP cost", "simulated reward", "simulated cost"
+    );
+    for p in &r.points {
+        say!(
+            "{:>8.3} {:>10.4} {:>10.4} {:>10.4} ±{:<6.4} {:>10.4} ±{:<6.4}",
+            p.budget,
+            p.lp_reward,
+            p.lp_cost,
+            p.simulated.reward_mean,
+            p.simulated.reward_ci95,
+            p.simulated.cost_mean,
+            p.simulated.cost_ci95
+        );
+    }
+    Ok(())
 }

@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::eval::{ExperimentConfig, MethodPoint, Series, SvgPlot, fig6, fig7, fig8, random_world, trajectories_svg};
+use crate::optimum::{OptimumParams, OptimumReport};
 use crate::policy::Mode;
 
 /// Which experiment.
@@ -41,9 +42,15 @@ pub struct ExperimentArgs {
     /// Trees of the extra-trees ensembles. [default: 10]
     #[arg(long)]
     pub trees: Option<usize>,
+    /// Minimum samples per leaf. [default: 5]
+    #[arg(long)]
+    pub min_leaf: Option<usize>,
     /// World JSON for fig6; default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
+    /// Lattice spacing of the LP optimum drawn beside Fig. 6 (0: no optimum).
+    #[arg(long, default_value_t = 0.25)]
+    pub optimum_spacing: f64,
     /// Execution mode of BFTQ.
     #[arg(long, default_value = "fitted")]
     pub mode: Mode,
@@ -68,6 +75,9 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     }
     if let Some(v) = a.trees {
         cfg.train.regressor.trees = v;
+    }
+    if let Some(v) = a.min_leaf {
+        cfg.train.regressor.min_leaf = v;
     }
     cfg.mode = a.mode;
     cfg.seed = a.seed;
@@ -95,22 +105,40 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
         Which::Fig6 | Which::Fig7 => {
             let progress = bar(cfg.runs, if a.which == Which::Fig6 { "batches" } else { "worlds" });
             let mut tick = |done: usize, _all: usize| progress.set_position(done as u64);
-            let points = if a.which == Which::Fig6 {
+            let (points, optimum) = if a.which == Which::Fig6 {
                 let world = super::commands::load_world(a.world.as_deref())?;
-                fig6(&world, &cfg, &mut tick)?
+                let points = fig6(&world, &cfg, &mut tick)?;
+                progress.finish();
+                let optimum = if a.optimum_spacing > 0.0 {
+                    eprintln!("solving the LP optimum at {} budgets", cfg.budgets.len());
+                    let params = OptimumParams {
+                        spacing: a.optimum_spacing,
+                        episodes: cfg.episodes.max(2000),
+                        seed: cfg.seed,
+                        ..OptimumParams::default()
+                    };
+                    Some(crate::optimum::optimum(&world, &cfg.budgets, &params)?)
+                } else {
+                    None
+                };
+                (points, optimum)
             } else {
-                fig7(10, &cfg, &mut tick)?
+                let points = fig7(10, &cfg, &mut tick)?;
+                progress.finish();
+                (points, None)
             };
-            progress.finish();
-            write_json(&dir.join("points.json"), &(&cfg, &points))?;
+            write_json(&dir.join("points.json"), &(&cfg, &points, &optimum))?;
             let title = match a.which {
                 Which::Fig6 => format!("Fig. 6: {} batches of one 5x5 world, {} episodes each", cfg.runs, cfg.episodes),
                 _ => format!("Fig. 7: {} random 10x10 worlds, {} episodes each", cfg.runs, cfg.episodes),
             };
-            let svg = frontier_svg(&title, &points).render();
-            write(&dir.join("frontier.svg"), svg.as_bytes())?;
+            let mut plot = frontier_svg(&title, &points);
+            if let Some(o) = &optimum {
+                plot.series.insert(0, optimum_series(o));
+            }
+            write(&dir.join("frontier.svg"), plot.render().as_bytes())?;
             let mut table = Vec::new();
-            write_table(&points, &mut table)?;
+            write_table(&points, optimum.as_ref(), &mut table)?;
             write(&dir.join("table.md"), &table)?;
             say!("{}", String::from_utf8_lossy(&table).trim_end());
         }
@@ -166,16 +194,72 @@ fn frontier_svg(title: &str, points: &[MethodPoint]) -> SvgPlot {
     }
 }
 
-fn write_table(points: &[MethodPoint], out: &mut dyn Write) -> std::io::Result<()> {
-    writeln!(out, "| method | β or λ | reward | reward std | cost | cost std | cost - β |")?;
-    writeln!(out, "|---|---|---|---|---|---|---|")?;
+/// The optimum's simulated frontier, as (cost, reward) sorted by cost.
+fn frontier(o: &OptimumReport) -> Vec<(f64, f64)> {
+    let mut f: Vec<(f64, f64)> = o
+        .points
+        .iter()
+        .map(|p| (p.simulated.cost_mean, p.simulated.reward_mean))
+        .collect();
+    f.sort_by(|a, b| a.0.total_cmp(&b.0));
+    f
+}
+
+/// The optimum's reward at `cost`, linear between its points (its last
+/// point beyond them).
+fn reward_at_cost(f: &[(f64, f64)], cost: f64) -> f64 {
+    let i = f.partition_point(|p| p.0 <= cost);
+    match i {
+        0 => f.first().map_or(0.0, |p| p.1),
+        i if i == f.len() => f[i - 1].1,
+        i => {
+            let (a, b) = (f[i - 1], f[i]);
+            a.1 + (b.1 - a.1) * (cost - a.0) / (b.0 - a.0)
+        }
+    }
+}
+
+fn optimum_series(o: &OptimumReport) -> Series {
+    Series {
+        name: format!("optimum (LP, spacing {:.2}, simulated)", o.spacing),
+        color: "#2ca02c".into(),
+        points: frontier(o).into_iter().map(|(c, r)| (c, r, 0.0, 0.0, String::new())).collect(),
+        line: true,
+        markers: false,
+    }
+}
+
+fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mut dyn Write) -> std::io::Result<()> {
+    let f = optimum.map(frontier);
+    write!(out, "| method | β or λ | reward | reward std | cost | cost std | cost - β |")?;
+    if f.is_some() {
+        write!(out, " optimum at β | gap at β | optimum at this cost | gap at this cost |")?;
+    }
+    writeln!(out)?;
+    writeln!(out, "|---|---|---|---|---|---|---|{}", if f.is_some() { "---|---|---|---|" } else { "" })?;
     for p in points {
-        let over = if p.method == "bftq" { format!("{:+.3}", p.cost_mean - p.setting) } else { String::new() };
-        writeln!(
+        let bftq = p.method == "bftq";
+        let over = if bftq { format!("{:+.3}", p.cost_mean - p.setting) } else { String::new() };
+        write!(
             out,
             "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {over} |",
             p.method, p.setting, p.reward_mean, p.reward_std, p.cost_mean, p.cost_std
         )?;
+        if let (Some(o), Some(f)) = (optimum, &f) {
+            let same_budget = o.points.iter().find(|q| bftq && q.budget == p.setting);
+            match same_budget {
+                Some(q) => write!(
+                    out,
+                    " {:.3} | {:+.3} |",
+                    q.simulated.reward_mean,
+                    q.simulated.reward_mean - p.reward_mean
+                )?,
+                None => write!(out, " | |")?,
+            }
+            let at_cost = reward_at_cost(f, p.cost_mean);
+            write!(out, " {at_cost:.3} | {:+.3} |", at_cost - p.reward_mean)?;
+        }
+        writeln!(out)?;
     }
     Ok(())
 }

@@ -19,10 +19,10 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
     let (gamma, gamma_c) = (p.gamma, p.gamma_c);
     let block = n_actions * grid.len() * 2;
     let by_action = ByAction::new(batch, n_actions);
-    let bootstrap = |live: &[usize], q_next: &[f64], targets: &mut [f64]| {
-        bellman_targets(live, q_next, block, grid, gamma, gamma_c, targets);
+    let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
+        bellman_targets(live, select, value, block, grid, gamma, gamma_c, targets);
     };
-    let (q, mut report) = iterate(batch, &by_action, grid, params, obs, &bootstrap);
+    let (q, mut report) = iterate(batch, n_actions, &by_action, grid, params, obs, &bootstrap);
     obs.stage("fitting π and b");
     let t = Instant::now();
     let pi_b = fit_policy(batch, n_actions, &q, params);
@@ -37,28 +37,40 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
 }
 
 /// Adds `γ V_r(s', β_j)` and `γ_c V_c(s', β_j)` to the targets of the live
-/// rows, where V is the SOLVE value of the next state's hull. One hull per
-/// next state, read at every grid budget.
+/// rows. The mixture is chosen by SOLVE on the hull of `q_select` at the next
+/// state (one hull per next state, read at every grid budget) and valued with
+/// `q_value` at the same points: the same Q-functions for plain BFTQ, the
+/// other fold's for cross-fitted targets, whose errors are independent of
+/// the choice.
+#[allow(clippy::too_many_arguments)]
 fn bellman_targets(
     live: &[usize],
-    q_next: &[f64],
+    q_select: &[f64],
+    q_value: &[f64],
     block: usize,
     grid: &[f64],
     gamma: f64,
     gamma_c: f64,
     targets: &mut [f64],
 ) {
-    let k2 = grid.len() * 2;
-    let additions: Vec<f64> = q_next
+    let k = grid.len();
+    let k2 = k * 2;
+    let additions: Vec<f64> = q_select
         .par_chunks(block)
+        .zip(q_value.par_chunks(block))
         .map_init(
             || (Vec::new(), Hull::default()),
-            |(points, hull), q_block| {
-                hull_points(q_block, grid, points);
+            |(points, hull), (select, value)| {
+                hull_points(select, grid, points);
                 hull.rebuild(points);
                 let mut add = Vec::with_capacity(k2);
                 for &b in grid {
-                    let (v_r, v_c) = hull.value_at(b);
+                    let (mut v_r, mut v_c) = (0.0, 0.0);
+                    for (end, p) in hull.solve(b).ends() {
+                        let j = (end.action * k + grid.partition_point(|g| *g < end.budget)) * 2;
+                        v_r += p * value[j];
+                        v_c += p * value[j + 1];
+                    }
                     add.push(gamma * v_r);
                     add.push(gamma_c * v_c);
                 }

@@ -33,14 +33,15 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
     let p = params.get();
     let (gamma, gamma_c, lambda) = (p.gamma, p.gamma_c, p.lambda);
     let by_action = ByAction::new(batch, n_actions);
-    let bootstrap = |live: &[usize], q_next: &[f64], targets: &mut [f64]| {
-        for (&i, block) in live.iter().zip(q_next.chunks_exact(n_actions * 2)) {
-            let a = greedy(block, lambda);
-            targets[2 * i] += gamma * block[2 * a];
-            targets[2 * i + 1] += gamma_c * block[2 * a + 1];
+    let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
+        let blocks = select.chunks_exact(n_actions * 2).zip(value.chunks_exact(n_actions * 2));
+        for (&i, (select, value)) in live.iter().zip(blocks) {
+            let a = greedy(select, lambda);
+            targets[2 * i] += gamma * value[2 * a];
+            targets[2 * i + 1] += gamma_c * value[2 * a + 1];
         }
     };
-    let (q, mut report) = iterate(batch, &by_action, &FTQ_GRID, params, obs, &bootstrap);
+    let (q, mut report) = iterate(batch, n_actions, &by_action, &FTQ_GRID, params, obs, &bootstrap);
     report.total_s = started.elapsed().as_secs_f64();
     Trained {
         grid: FTQ_GRID.to_vec(),

@@ -62,6 +62,8 @@ pub enum TrainError {
     UnseenAction { action: usize },
     #[error("the batch uses action {action} but the model has {n_actions} actions")]
     TooFewActions { action: usize, n_actions: usize },
+    #[error("cross-fitting needs every action in both folds (alternate rows); action {action} is missing from one")]
+    CrossFitFold { action: usize },
 }
 
 /// Trains the algorithm `params` names on `batch`. `n_actions` is the action
@@ -85,6 +87,15 @@ pub fn train(
     if let Some(action) = seen.iter().position(|s| !s) {
         return Err(TrainError::UnseenAction { action });
     }
+    if params.get().cross_fit {
+        for parity in 0..2 {
+            let mut in_fold = vec![false; n_actions];
+            batch.actions.iter().skip(parity).step_by(2).for_each(|&a| in_fold[a] = true);
+            if let Some(action) = in_fold.iter().position(|s| !s) {
+                return Err(TrainError::CrossFitFold { action });
+            }
+        }
+    }
     Ok(match params.get().algo {
         Algorithm::Bftq => bftq::train(batch, n_actions, params, observer),
         Algorithm::Ftq => ftq::train(batch, n_actions, params, observer),
@@ -99,9 +110,14 @@ pub(crate) struct ByAction {
 
 impl ByAction {
     pub fn new(batch: &Batch, n_actions: usize) -> Self {
+        Self::of_rows(batch, n_actions, 0..batch.len())
+    }
+
+    /// Only the rows `rows` (indices into the batch, kept as they are).
+    pub fn of_rows(batch: &Batch, n_actions: usize, rows_in: impl Iterator<Item = usize>) -> Self {
         let mut rows = vec![Vec::new(); n_actions];
         let mut states = vec![Vec::new(); n_actions];
-        for i in 0..batch.len() {
+        for i in rows_in {
             let a = batch.actions[i];
             rows[a].push(i);
             states[a].extend_from_slice(batch.state(i));

@@ -186,3 +186,28 @@ fn a_batch_missing_an_action_is_refused() {
     let err = train(&batch, 3, &params, &mut ()).expect_err("action 2 is never logged");
     assert_eq!(err, TrainError::UnseenAction { action: 2 });
 }
+
+#[test]
+fn cross_fitting_solves_the_toy_problems_too() {
+    // Each row appears twice, so both folds (alternate rows) see every
+    // transition and cross-fitting must give the exact answer again.
+    let mut batch = Batch::new(3, 2);
+    let fig3 = fig3_batch();
+    for t in fig3.iter() {
+        batch.push(t);
+        batch.push(t);
+    }
+    let params = TrainParams {
+        cross_fit: true,
+        ..exact_params(5.0, BudgetMode::Axis)
+    };
+    let policy = policy_of(&batch, params.clone());
+    let d = policy.act(&one_hot(0, 3), 1.5, Mode::Hull, &mut Rng::new(0)).expect("acts");
+    assert!(close(d.expected_reward, 6.0), "{d:?}");
+    let d = policy.act(&one_hot(0, 3), 2.5, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    assert!(close(d.expected_reward, 10.5), "{d:?}");
+    // A fold without an action is refused.
+    let checked = params.check().expect("valid");
+    let err = train(&fig1_batch(), 2, &checked, &mut ()).expect_err("one row per action");
+    assert!(matches!(err, TrainError::CrossFitFold { .. }), "{err}");
+}

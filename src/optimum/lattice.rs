@@ -7,12 +7,20 @@ use super::gauss::landing_1d;
 use crate::env::World;
 
 /// Transition probabilities below this are dropped (and the row is
-/// renormalised): it keeps the LP sparse. Over a 20-step horizon the dropped
-/// mass moves a value by well under 1e-6 (measured, see the module docs).
+/// renormalised): it keeps the LP sparse. Measured on the paper's 5x5 world
+/// at spacing 0.25: 1e-13 instead changes the LP values by less than 1e-6,
+/// with 35% more non-zeros and twice the solve time.
 pub const MIN_TRANSITION: f64 = 1e-9;
 
-/// The largest number of lattice points per axis accepted.
-pub const MAX_POINTS_PER_AXIS: usize = 201;
+/// The largest number of lattice points per axis accepted. The LP's solve
+/// time grows about as the cube of the number of states (see the module
+/// docs): 101 points per axis is already far beyond what solves in a day.
+pub const MAX_POINTS_PER_AXIS: usize = 101;
+
+/// The largest number of sub-lattice points per axis (`intervals *
+/// subsamples + 1`): the goal and hole test keeps one entry per sub-lattice
+/// point, the square of this.
+pub const MAX_SUB_POINTS_PER_AXIS: usize = 2001;
 
 /// The largest odd sub-sampling factor accepted.
 pub const MAX_SUBSAMPLES: usize = 51;
@@ -105,6 +113,15 @@ impl Lattice {
         let points = intervals + 1;
         let h = extent / intervals as f64;
         let sub_points = intervals * subsamples + 1;
+        if sub_points > MAX_SUB_POINTS_PER_AXIS {
+            return Err(OptimumError::invalid(
+                "subsamples",
+                format!(
+                    "{subsamples} sub-samples of {intervals} intervals give {sub_points} sub-lattice points \
+                     per axis; at most {MAX_SUB_POINTS_PER_AXIS} are supported"
+                ),
+            ));
+        }
         let g = h / subsamples as f64;
         let sigma = world.noise_std;
 

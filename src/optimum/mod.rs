@@ -17,7 +17,32 @@
 //! The LP value is the optimum of the *lattice* MDP, which approximates the
 //! continuous world (a landing point is snapped to the lattice); the
 //! simulated value is what its policy really collects in the continuous
-//! world. Both converge as the spacing shrinks.
+//! world, so it is the achievable reference.
+//!
+//! Measured on the paper's 5x5 world (`cargo run --release --example
+//! optimum`, 2 cores shared with other work, so times are rough):
+//!
+//! | spacing | points | LP variables / non-zeros | solve per budget |
+//! |---|---|---|---|
+//! | 0.5 | 9 x 9 | 2,734 / 62k | 0.3-0.8 s |
+//! | 1/3 | 13 x 13 | 5,202 / 197k | 2-6 s |
+//! | 0.25 (default) | 17 x 17 | 8,946 / 600k | 8-16 s |
+//! | 0.2 | 21 x 21 | 13,734 / 1.33M | ~100 s |
+//!
+//! At the default the LP and the simulation agree within the Monte Carlo
+//! error (0.006 for 20,000 episodes) at every budget; between spacings 1/3
+//! and 1/4 the values move by up to 0.015, an estimate of what is left of the
+//! discretisation error. At spacing 0.5 the lattice is too coarse: the
+//! simulated cost exceeds the budget by up to 0.045. With the goal and hole
+//! test at the lattice points themselves (`subsamples = 1`) the LP misjudges
+//! the discs' areas: it is off by up to 0.3 at spacing 0.5 and 0.06 at
+//! 0.25; 5 sub-samples fix that for 9% more LP variables.
+//!
+//! Clarabel (interior point) was chosen over good_lp's other pure-Rust
+//! backend, microlp (simplex): both give the same values, microlp takes 5x
+//! longer at spacing 0.5 and 7x (95 s) at 0.25. The time goes into Clarabel's
+//! sparse LDL factorisation, whose fill is set by the dense coupling of the
+//! states within the noise's reach at consecutive steps.
 
 mod gauss;
 mod lattice;
@@ -30,7 +55,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-pub use lattice::{Lattice, MAX_POINTS_PER_AXIS, MAX_SUBSAMPLES, MIN_TRANSITION, Transition};
+pub use lattice::{Lattice, MAX_POINTS_PER_AXIS, MAX_SUB_POINTS_PER_AXIS, MAX_SUBSAMPLES, MIN_TRANSITION, Transition};
 pub use lp::{COST_TIE_BREAK, LpModel, LpSize};
 pub use policy::{LatticePolicy, OCCUPANCY_FLOOR, Simulation};
 

@@ -99,6 +99,46 @@ impl From<Budget> for f64 {
     }
 }
 
+/// An integer >= 0 in a request (a seed, a step), read as JSON Schema
+/// reads one: `42`, and also `42.0` or `4.2e1`, which are the same number
+/// (the spec says `integer`, and for JSON Schema that is any number with no
+/// fractional part). Written with a fraction or an exponent, it must be at
+/// most 2^53: beyond that such a literal may not be the integer it looks
+/// like once read as a double.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Whole(pub u64);
+
+/// The largest integer below which every integer is a double.
+const EXACT_IN_F64: f64 = 9_007_199_254_740_992.0;
+
+impl<'de> Deserialize<'de> for Whole {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Whole;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an integer >= 0 (at most 2^53 if written with a fraction or an exponent)")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Whole, E> {
+                Ok(Whole(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Whole, E> {
+                u64::try_from(v)
+                    .map(Whole)
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(v), &self))
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Whole, E> {
+                if v.fract() == 0.0 && (0.0..=EXACT_IN_F64).contains(&v) {
+                    Ok(Whole(v as u64))
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Float(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
 /// Fresh ids and seeds: a per-process seed from the OS (std's randomly keyed
 /// hasher, the clock and the pid) and a counter, each draw its own stream.
 #[derive(Debug)]
@@ -183,6 +223,28 @@ mod tests {
         assert_eq!(Budget::new(100.0).map(Budget::get), Ok(100.0));
         for bad in [-0.1, f64::NAN, f64::INFINITY] {
             assert!(Budget::new(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn whole_numbers_may_be_written_as_json_schema_allows() {
+        let read = |json: &str| serde_json::from_str::<Whole>(json).map(|w| w.0).ok();
+        assert_eq!(read("42"), Some(42));
+        assert_eq!(read("42.0"), Some(42));
+        assert_eq!(read("4.2e1"), Some(42));
+        assert_eq!(read("-0.0"), Some(0));
+        assert_eq!(read("18446744073709551615"), Some(u64::MAX));
+        assert_eq!(read("9007199254740992.0"), Some(1 << 53));
+        for bad in [
+            "-1",
+            "1.5",
+            "9007199254740994.0",
+            "1e19",
+            "18446744073709551616",
+            "\"1\"",
+            "null",
+        ] {
+            assert_eq!(read(bad), None, "{bad}");
         }
     }
 

@@ -9,6 +9,11 @@
 //!   made if absent, echoed), a tracing span per request, a body limit (413),
 //!   a timeout (408), a concurrency limit (503) and JSON errors for all of
 //!   them ([`ApiError`]).
+//! - [`routes`] is the route table the router is built from (the OpenAPI
+//!   spec, `openapi/openapi.yaml`, is tested against it).
+//! - `GET /metrics` serves Prometheus metrics: requests and latency by route
+//!   template and status, live episodes, decisions by action, infeasible
+//!   decisions, clamped budgets, the model (the `metrics` module lists them).
 //!
 //! Episodes live in an [`EpisodeStore`]; the draw of an episode's step `k` is
 //! `Rng::stream(seed, k)`, so decisions depend only on the model, the seed
@@ -20,6 +25,7 @@ mod config;
 mod domain;
 mod error;
 mod extract;
+mod metrics;
 mod routes;
 mod state;
 mod store;
@@ -47,6 +53,14 @@ use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetReques
 use tower_http::trace::TraceLayer;
 
 use config::Config;
+
+/// Every route the server answers, as `(method, path template)`: the
+/// router is built from the same lists, so this cannot drift from it.
+/// `GET` routes also answer `HEAD`; any other method on a listed path is a
+/// 405, any other path a 404.
+pub fn routes() -> &'static [(&'static str, &'static str)] {
+    routes::table()
+}
 
 /// `bftq serve`: checks the settings, loads the model, binds, prints
 /// `listening on http://ADDR (model FINGERPRINT, mode MODE)` on stdout and
@@ -86,6 +100,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     let sweeper = tokio::spawn(sweep_forever(state.clone()));
+    let upkeep = tokio::spawn(metrics_upkeep_forever(state.clone()));
     let grace = state.settings().request_timeout + std::time::Duration::from_secs(1);
     let (started_tx, started_rx) = tokio::sync::oneshot::channel::<()>();
     let signal = async move {
@@ -112,16 +127,22 @@ pub async fn run(
         }
     };
     sweeper.abort();
+    upkeep.abort();
     result
 }
 
-/// The router with its middleware, outermost first: request id, tracing
+/// The router with its middleware, outermost first: metrics, request id, tracing
 /// span, request id echo, panic to 500, middleware errors to JSON, load
 /// shedding over the concurrency limit, timeout, body limit.
 pub fn app(state: AppState) -> Router {
     let settings = state.settings().clone();
     let timeout_seconds = settings.request_timeout.as_secs_f64();
     let middleware = ServiceBuilder::new()
+        // Outermost: it sees every answer, the middleware's own included.
+        .layer(axum::middleware::from_fn_with_state(
+            state.metrics.clone(),
+            metrics::track,
+        ))
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
         .layer(
             TraceLayer::new_for_http()
@@ -164,6 +185,16 @@ async fn sweep_forever(state: AppState) {
         if removed > 0 {
             tracing::debug!(removed, "expired episodes removed");
         }
+    }
+}
+
+/// Folds latency samples into their histograms every second, until aborted.
+async fn metrics_upkeep_forever(state: AppState) {
+    let mut tick = tokio::time::interval(std::time::Duration::from_secs(1));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        state.metrics.upkeep();
     }
 }
 

@@ -6,6 +6,7 @@ use axum::body::Bytes;
 use serde::Serialize;
 
 use super::config::{ServerError, Settings};
+use super::metrics::{Metrics, ModelLabels};
 use super::store::{EpisodeStore, StoreConfig};
 use crate::dataset::Summary;
 use crate::model::Model;
@@ -19,6 +20,7 @@ pub struct AppState {
     pub(crate) policy: Arc<BudgetedPolicy>,
     pub(crate) store: Arc<EpisodeStore>,
     pub(crate) settings: Arc<Settings>,
+    pub(crate) metrics: Arc<Metrics>,
     /// The `GET /v1/model` body, rendered once.
     pub(crate) model_json: Bytes,
     fingerprint: Arc<str>,
@@ -40,10 +42,18 @@ impl AppState {
             },
             &fingerprint,
         );
+        let paths: Vec<&'static str> = super::routes::table().iter().map(|(_, path)| *path).collect();
+        let labels = ModelLabels {
+            fingerprint: &fingerprint,
+            algorithm: &model.policy.algorithm().to_string(),
+            mode: &settings.mode.to_string(),
+        };
+        let metrics = Metrics::new(&paths, model.policy.action_names(), labels)?;
         Ok(AppState {
             policy: Arc::new(model.policy),
             store: Arc::new(store),
             settings: Arc::new(settings),
+            metrics: Arc::new(metrics),
             model_json: Bytes::from(model_json),
             fingerprint: fingerprint.into(),
         })

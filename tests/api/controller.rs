@@ -45,7 +45,10 @@ async fn a_controller_meets_the_budget_and_agrees_with_eval() {
                 let d: &Value = &a.body;
                 assert_eq!(d["step"], step as u64, "{d}");
                 let reported = d["budget"].as_f64().unwrap();
-                assert!((reported - expected_budget).abs() < 1e-12, "budget {reported} != {expected_budget}");
+                assert!(
+                    (reported - expected_budget).abs() < 1e-12,
+                    "budget {reported} != {expected_budget}"
+                );
                 expected_budget = d["next_budget"].as_f64().unwrap();
                 let action = d["action"].as_u64().unwrap() as usize;
                 let out = world.step(&state, action, &mut noise);
@@ -65,7 +68,13 @@ async fn a_controller_meets_the_budget_and_agrees_with_eval() {
         assert!(c <= budget + 0.05, "β = {budget}: mean cost {c}");
 
         let out = Command::new(env!("CARGO_BIN_EXE_bftq"))
-            .args(["eval", "--model", model_path.to_str().unwrap(), "--budgets", &budget.to_string()])
+            .args([
+                "eval",
+                "--model",
+                model_path.to_str().unwrap(),
+                "--budgets",
+                &budget.to_string(),
+            ])
             .args(["--episodes", "2000", "--seed", "5", "--json"])
             .output()
             .unwrap();
@@ -82,9 +91,17 @@ async fn a_controller_meets_the_budget_and_agrees_with_eval() {
         let widen = 2.576 / 1.96;
         let r_tol = widen * (r_ci * r_ci + er_ci * er_ci).sqrt();
         let c_tol = widen * (c_ci * c_ci + ec_ci * ec_ci).sqrt();
-        assert!((r - er).abs() <= r_tol, "β = {budget}: reward {r} (server) vs {er} (eval), tolerance {r_tol}");
-        assert!((c - ec).abs() <= c_tol, "β = {budget}: cost {c} (server) vs {ec} (eval), tolerance {c_tol}");
-        eprintln!("β = {budget}: server reward {r:.3}±{r_ci:.3} cost {c:.3}±{c_ci:.3}; eval reward {er:.3} cost {ec:.3}");
+        assert!(
+            (r - er).abs() <= r_tol,
+            "β = {budget}: reward {r} (server) vs {er} (eval), tolerance {r_tol}"
+        );
+        assert!(
+            (c - ec).abs() <= c_tol,
+            "β = {budget}: cost {c} (server) vs {ec} (eval), tolerance {c_tol}"
+        );
+        eprintln!(
+            "β = {budget}: server reward {r:.3}±{r_ci:.3} cost {c:.3}±{c_ci:.3}; eval reward {er:.3} cost {ec:.3}"
+        );
     }
     app.stop().await;
 }

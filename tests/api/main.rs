@@ -10,5 +10,8 @@ mod episodes;
 mod errors;
 mod lifetime;
 mod limits;
+mod metrics;
+mod openapi;
 mod process;
 mod routes;
+mod spec;

@@ -1,19 +1,19 @@
 //! `POST /v1/act`: one decision, no episode.
 
+use axum::Json;
 use axum::extract::State;
-use axum::routing::post;
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 
+use super::Route;
 use crate::policy::Decision;
 use crate::rng::Rng;
-use crate::server::domain::Budget;
+use crate::server::domain::{Budget, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
 use crate::server::state::AppState;
 
-pub(super) fn router() -> Router<AppState> {
-    Router::new().route("/v1/act", post(act_stateless))
+pub(super) fn routes() -> Vec<Route> {
+    vec![Route::post("/v1/act", act_stateless)]
 }
 
 #[derive(Debug, Deserialize)]
@@ -22,7 +22,7 @@ struct ActBody {
     state: Vec<f64>,
     budget: Budget,
     /// Without one, a fresh seed is drawn (and returned).
-    seed: Option<u64>,
+    seed: Option<Whole>,
 }
 
 /// The decision, with the budget and seed it was made with, so that it can
@@ -41,9 +41,10 @@ async fn act_stateless(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<ActBody>,
 ) -> Result<Json<ActResponse>, ApiError> {
-    let seed = body.seed.unwrap_or_else(|| app.store.fresh_seed());
+    let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
     let mut rng = Rng::stream(seed, 0);
     let decision = app.policy.act(&body.state, budget, app.settings.mode, &mut rng)?;
+    app.metrics.decided(&decision);
     Ok(Json(ActResponse { budget, seed, decision }))
 }

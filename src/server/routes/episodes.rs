@@ -1,24 +1,26 @@
 //! `/v1/episodes`: start, act on, read and end episodes.
 
+use axum::Json;
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
-use axum::routing::{get, post};
-use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 
+use super::Route;
 use crate::rng::Rng;
-use crate::server::domain::{Budget, EpisodeId};
+use crate::server::domain::{Budget, EpisodeId, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
 use crate::server::state::AppState;
 use crate::server::store::{Acted, EpisodeView};
 
-pub(super) fn router() -> Router<AppState> {
-    Router::new()
-        .route("/v1/episodes", post(episodes_create))
-        .route("/v1/episodes/{id}", get(episodes_get).delete(episodes_delete))
-        .route("/v1/episodes/{id}/act", post(episodes_act))
+pub(super) fn routes() -> Vec<Route> {
+    vec![
+        Route::post("/v1/episodes", episodes_create),
+        Route::post("/v1/episodes/{id}/act", episodes_act),
+        Route::get("/v1/episodes/{id}", episodes_get),
+        Route::delete("/v1/episodes/{id}", episodes_delete),
+    ]
 }
 
 #[derive(Debug, Deserialize)]
@@ -26,7 +28,7 @@ pub(super) fn router() -> Router<AppState> {
 struct CreateBody {
     budget: Budget,
     /// Without one, a fresh seed is drawn (and returned).
-    seed: Option<u64>,
+    seed: Option<Whole>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -34,7 +36,7 @@ struct CreateBody {
 struct ActBody {
     state: Vec<f64>,
     /// The step this act is for: makes retries safe.
-    step: Option<u64>,
+    step: Option<Whole>,
 }
 
 #[derive(Debug, Serialize)]
@@ -49,7 +51,7 @@ async fn episodes_create(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<CreateBody>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let episode = app.store.start(body.budget, body.seed)?;
+    let episode = app.store.start(body.budget, body.seed.map(|s| s.0))?;
     let location = format!("/v1/episodes/{}", episode.episode_id);
     Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(episode)))
 }
@@ -64,10 +66,15 @@ async fn episodes_act(
     let policy = &app.policy;
     // A bad state is refused before it can touch the episode.
     policy.check(&body.state, 0.0)?;
-    let acted = app.store.act(id, &body.state, body.step, |budget, seed, step| {
-        let mut rng = Rng::stream(seed, step);
-        Ok(policy.act(&body.state, budget, app.settings.mode, &mut rng)?)
-    })?;
+    let acted = app
+        .store
+        .act(id, &body.state, body.step.map(|s| s.0), |budget, seed, step| {
+            let mut rng = Rng::stream(seed, step);
+            let decision = policy.act(&body.state, budget, app.settings.mode, &mut rng)?;
+            // Here, not after: a retried step replays its decision without a new one.
+            app.metrics.decided(&decision);
+            Ok(decision)
+        })?;
     Ok(Json(ActResponse { episode_id: id, acted }))
 }
 

@@ -1,13 +1,12 @@
 //! `GET /health`: the process is up and answering.
 
-use axum::routing::get;
-use axum::{Json, Router};
+use axum::Json;
 use serde_json::{Value, json};
 
-use crate::server::state::AppState;
+use super::Route;
 
-pub(super) fn router() -> Router<AppState> {
-    Router::new().route("/health", get(health))
+pub(super) fn routes() -> Vec<Route> {
+    vec![Route::get("/health", health)]
 }
 
 async fn health() -> Json<Value> {

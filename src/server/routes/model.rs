@@ -1,16 +1,15 @@
 //! `GET /v1/model`: what is served.
 
-use axum::Router;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::IntoResponse;
-use axum::routing::get;
 
+use super::Route;
 use crate::server::state::AppState;
 
-pub(super) fn router() -> Router<AppState> {
-    Router::new().route("/v1/model", get(model_get))
+pub(super) fn routes() -> Vec<Route> {
+    vec![Route::get("/v1/model", model_get)]
 }
 
 /// The description is rendered once at start: it never changes.

@@ -1,0 +1,342 @@
+//! The server's Prometheus metrics, rendered by `GET /metrics`.
+//!
+//! | name | type | labels | counts |
+//! |---|---|---|---|
+//! | `bftq_http_requests_total` | counter | `route`, `method`, `status` | answers sent |
+//! | `bftq_http_request_duration_seconds` | histogram | `route`, `method`, `status` | seconds from the request to the answer's head |
+//! | `bftq_live_episodes` | gauge | | live episodes, when scraped |
+//! | `bftq_decisions_total` | counter | `action` (its name) | decisions made, stateless and in episodes (a retried step replays one: not counted) |
+//! | `bftq_infeasible_decisions_total` | counter | | decisions where no action met the budget |
+//! | `bftq_clamped_budgets_total` | counter | | decisions whose budget was above the model's grid |
+//! | `bftq_model_info` | gauge | `fingerprint`, `algorithm`, `mode` | 1: the model served |
+//!
+//! `route` is the matched path template (`/v1/episodes/{id}/act`), never the
+//! raw path, or `unmatched` for an unknown path; `method` is one of the
+//! standard methods or `other`. Both keep the number of series bounded.
+//!
+//! Each server has its own registry: a `PrometheusRecorder` that is *not*
+//! installed as the process-wide `metrics` recorder, so that servers in one
+//! process (the API tests start many) count apart. Series are registered once
+//! and their handles cached: a request costs a read lock, a map look-up, an
+//! atomic add and a histogram sample.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::sync::{PoisonError, RwLock};
+use std::time::{Duration, Instant};
+
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::{Method, StatusCode};
+use axum::middleware::Next;
+use axum::response::Response;
+use metrics::{Counter, Gauge, Histogram, Key, KeyName, Label, Level, Metadata, Recorder, Unit};
+use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle, PrometheusRecorder};
+
+use super::config::ServerError;
+
+/// The media type of the Prometheus text exposition format.
+pub(crate) const CONTENT_TYPE: &str = "text/plain; version=0.0.4; charset=utf-8";
+
+const REQUESTS: &str = "bftq_http_requests_total";
+const DURATION: &str = "bftq_http_request_duration_seconds";
+const LIVE: &str = "bftq_live_episodes";
+const DECISIONS: &str = "bftq_decisions_total";
+const INFEASIBLE: &str = "bftq_infeasible_decisions_total";
+const CLAMPED: &str = "bftq_clamped_budgets_total";
+const MODEL_INFO: &str = "bftq_model_info";
+
+/// Upper bounds of the latency buckets, in seconds: an act takes tens of
+/// µs, a request held by a slow client up to the timeout.
+const BUCKETS: &[f64] = &[
+    0.000_05, 0.000_1, 0.000_25, 0.000_5, 0.001, 0.002_5, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
+];
+
+const METHODS: [&str; 10] = [
+    "GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS", "CONNECT", "TRACE", "other",
+];
+
+const UNMATCHED: &str = "unmatched";
+
+static METADATA: Metadata<'static> = Metadata::new(module_path!(), Level::INFO, Some(module_path!()));
+
+/// The series of one (route, method, status).
+#[derive(Clone)]
+struct HttpSeries {
+    requests: Counter,
+    duration: Histogram,
+}
+
+/// What the model is, for `bftq_model_info`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ModelLabels<'a> {
+    pub fingerprint: &'a str,
+    pub algorithm: &'a str,
+    pub mode: &'a str,
+}
+
+/// One server's metrics.
+pub(crate) struct Metrics {
+    recorder: PrometheusRecorder,
+    handle: PrometheusHandle,
+    /// The route templates; an index past the end is `unmatched`.
+    routes: Vec<&'static str>,
+    /// Keyed by [`series_key`].
+    http: RwLock<HashMap<u32, HttpSeries>>,
+    live: Gauge,
+    /// One per action index.
+    decisions: Vec<Counter>,
+    infeasible: Counter,
+    clamped: Counter,
+}
+
+impl fmt::Debug for Metrics {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Metrics")
+            .field("routes", &self.routes)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Metrics {
+    /// A registry for a server answering `routes` (path templates) with a
+    /// model of these `actions`.
+    pub(crate) fn new(
+        routes: &[&'static str],
+        actions: &[String],
+        model: ModelLabels<'_>,
+    ) -> Result<Self, ServerError> {
+        let recorder = PrometheusBuilder::new()
+            .set_buckets_for_metric(Matcher::Full(DURATION.to_string()), BUCKETS)
+            .map_err(|e| ServerError::Config(format!("cannot set up the metrics: {e}")))?
+            .build_recorder();
+        describe(&recorder);
+        let counter = |name: &'static str, labels: Vec<Label>| {
+            recorder.register_counter(&Key::from_parts(name, labels), &METADATA)
+        };
+        let decisions = actions
+            .iter()
+            .map(|a| counter(DECISIONS, vec![Label::new("action", a.clone())]))
+            .collect();
+        let infeasible = counter(INFEASIBLE, vec![]);
+        let clamped = counter(CLAMPED, vec![]);
+        let live = recorder.register_gauge(&Key::from_name(LIVE), &METADATA);
+        let info = [
+            ("fingerprint", model.fingerprint),
+            ("algorithm", model.algorithm),
+            ("mode", model.mode),
+        ]
+        .map(|(k, v)| Label::new(k, v.to_string()));
+        recorder
+            .register_gauge(&Key::from_parts(MODEL_INFO, info.to_vec()), &METADATA)
+            .set(1.0);
+        let mut unique: Vec<&'static str> = Vec::new();
+        for r in routes {
+            if !unique.contains(r) {
+                unique.push(r);
+            }
+        }
+        Ok(Metrics {
+            handle: recorder.handle(),
+            recorder,
+            routes: unique,
+            http: RwLock::new(HashMap::new()),
+            live,
+            decisions,
+            infeasible,
+            clamped,
+        })
+    }
+
+    /// Counts one decision.
+    pub(crate) fn decided(&self, decision: &crate::policy::Decision) {
+        if let Some(c) = self.decisions.get(decision.action) {
+            c.increment(1);
+        }
+        if decision.infeasible {
+            self.infeasible.increment(1);
+        }
+        if decision.budget_clamped {
+            self.clamped.increment(1);
+        }
+    }
+
+    /// Counts one answer.
+    fn answered(&self, route: Option<&str>, method: &Method, status: StatusCode, elapsed: Duration) {
+        let route = route
+            .and_then(|r| self.routes.iter().position(|known| *known == r))
+            .unwrap_or(self.routes.len());
+        let method = method_index(method);
+        let key = series_key(route, method, status);
+        let cached = self
+            .http
+            .read()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&key)
+            .cloned();
+        let series = match cached {
+            Some(s) => s,
+            None => {
+                let s = self.register_http(route, method, status);
+                let mut map = self.http.write().unwrap_or_else(PoisonError::into_inner);
+                map.entry(key).or_insert(s).clone()
+            }
+        };
+        series.requests.increment(1);
+        series.duration.record(elapsed.as_secs_f64());
+    }
+
+    fn register_http(&self, route: usize, method: usize, status: StatusCode) -> HttpSeries {
+        let labels = vec![
+            Label::from_static_parts("route", self.routes.get(route).copied().unwrap_or(UNMATCHED)),
+            Label::from_static_parts("method", METHODS[method]),
+            Label::new("status", status.as_u16().to_string()),
+        ];
+        HttpSeries {
+            requests: self
+                .recorder
+                .register_counter(&Key::from_parts(REQUESTS, labels.clone()), &METADATA),
+            duration: self
+                .recorder
+                .register_histogram(&Key::from_parts(DURATION, labels), &METADATA),
+        }
+    }
+
+    /// Every metric in the Prometheus text format, with `live` episodes.
+    pub(crate) fn render(&self, live: usize) -> String {
+        self.live.set(live as f64);
+        self.handle.render()
+    }
+
+    /// Folds the latency samples recorded since the last call into their
+    /// histograms (else they pile up between scrapes).
+    pub(crate) fn upkeep(&self) {
+        self.handle.run_upkeep();
+    }
+}
+
+fn describe(recorder: &PrometheusRecorder) {
+    let help: [(&'static str, Option<Unit>, &'static str); 7] = [
+        (
+            REQUESTS,
+            Some(Unit::Count),
+            "HTTP answers by route template, method and status.",
+        ),
+        (
+            DURATION,
+            Some(Unit::Seconds),
+            "HTTP request latency by route template, method and status.",
+        ),
+        (
+            LIVE,
+            Some(Unit::Count),
+            "Episodes started and neither ended nor expired.",
+        ),
+        (
+            DECISIONS,
+            Some(Unit::Count),
+            "Decisions made (stateless and episode acts) by sampled action.",
+        ),
+        (
+            INFEASIBLE,
+            Some(Unit::Count),
+            "Decisions for which no action was expected to meet the budget.",
+        ),
+        (
+            CLAMPED,
+            Some(Unit::Count),
+            "Decisions whose budget was above the model's grid and lowered to its top.",
+        ),
+        (MODEL_INFO, None, "The model served (always 1)."),
+    ];
+    for (name, unit, text) in help {
+        let name = KeyName::from_const_str(name);
+        if name.as_str() == DURATION {
+            recorder.describe_histogram(name, unit, text.into());
+        } else if name.as_str() == LIVE || name.as_str() == MODEL_INFO {
+            recorder.describe_gauge(name, unit, text.into());
+        } else {
+            recorder.describe_counter(name, unit, text.into());
+        }
+    }
+}
+
+/// (route, method, status) in one integer.
+fn series_key(route: usize, method: usize, status: StatusCode) -> u32 {
+    ((route as u32 & 0xff) << 24) | ((method as u32 & 0xff) << 16) | u32::from(status.as_u16())
+}
+
+fn method_index(method: &Method) -> usize {
+    METHODS
+        .iter()
+        .position(|m| *m == method.as_str())
+        .unwrap_or(METHODS.len() - 1)
+}
+
+/// The middleware: times every request and counts its answer under its
+/// route template.
+pub(crate) async fn track(State(metrics): State<std::sync::Arc<Metrics>>, req: Request, next: Next) -> Response {
+    let start = Instant::now();
+    let route = req.extensions().get::<MatchedPath>().cloned();
+    let method = req.method().clone();
+    let response = next.run(req).await;
+    metrics.answered(
+        route.as_ref().map(MatchedPath::as_str),
+        &method,
+        response.status(),
+        start.elapsed(),
+    );
+    response
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics() -> Metrics {
+        let model = ModelLabels {
+            fingerprint: "f00",
+            algorithm: "bftq",
+            mode: "fitted",
+        };
+        let m = Metrics::new(&["/a", "/b/{id}", "/b/{id}"], &["left".into(), "right".into()], model);
+        m.unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn answers_are_counted_by_template_method_and_status() {
+        let m = metrics();
+        let ms = Duration::from_millis(1);
+        m.answered(Some("/b/{id}"), &Method::POST, StatusCode::OK, ms);
+        m.answered(Some("/b/{id}"), &Method::POST, StatusCode::OK, ms);
+        m.answered(None, &Method::GET, StatusCode::NOT_FOUND, ms);
+        m.answered(
+            Some("/a"),
+            &Method::from_bytes(b"BREW").unwrap_or(Method::GET),
+            StatusCode::METHOD_NOT_ALLOWED,
+            ms,
+        );
+        let text = m.render(3);
+        for line in [
+            r#"bftq_http_requests_total{route="/b/{id}",method="POST",status="200"} 2"#,
+            r#"bftq_http_requests_total{route="unmatched",method="GET",status="404"} 1"#,
+            r#"bftq_http_requests_total{route="/a",method="other",status="405"} 1"#,
+            r#"bftq_http_request_duration_seconds_bucket{route="/b/{id}",method="POST",status="200",le="0.001"} 2"#,
+            r#"bftq_http_request_duration_seconds_count{route="/b/{id}",method="POST",status="200"} 2"#,
+            "bftq_live_episodes 3",
+            r#"bftq_decisions_total{action="left"} 0"#,
+            "bftq_infeasible_decisions_total 0",
+            r#"bftq_model_info{fingerprint="f00",algorithm="bftq",mode="fitted"} 1"#,
+            "# TYPE bftq_http_request_duration_seconds histogram",
+        ] {
+            assert!(text.lines().any(|l| l == line), "{line} not in\n{text}");
+        }
+    }
+
+    #[test]
+    fn series_keys_are_distinct() {
+        let a = series_key(1, 2, StatusCode::OK);
+        assert_ne!(a, series_key(2, 1, StatusCode::OK));
+        assert_ne!(a, series_key(1, 2, StatusCode::CREATED));
+        assert_eq!(method_index(&Method::DELETE), 4);
+    }
+}
