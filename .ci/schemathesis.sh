@@ -45,7 +45,12 @@ cleanup() {
 }
 trap cleanup EXIT
 
+# No persistent cache: each run starts from the same state (and writes
+# nothing into the work tree).
 cat >"$work/schemathesis.toml" <<'EOF'
+[cache]
+enabled = false
+
 [[operations]]
 include-name = ["POST /v1/act", "POST /v1/episodes/{id}/act"]
 checks.positive_data_acceptance.expected-statuses = ["2xx", "3xx", "401", "403", "404", "409", "422", "429", "5xx"]

@@ -38,16 +38,17 @@ impl Observer for TrainProgress {
 
     fn iteration(&mut self, r: &IterationReport) {
         self.bar.set_position(r.iteration as u64);
+        let moved = r.target_change.map_or("-".to_string(), |c| format!("{c:.2e}"));
         self.bar.set_message(format!(
-            "residual r {:.4} c {:.4}, targets moved {:.2e}",
-            r.residual_r, r.residual_c, r.target_change
+            "residual r {:.4} c {:.4}, targets moved {moved}",
+            r.residual_r, r.residual_c
         ));
         self.bar.suspend(|| {
             tracing::debug!(
                 iteration = r.iteration,
                 residual_r = r.residual_r,
                 residual_c = r.residual_c,
-                target_change = r.target_change,
+                target_change = r.target_change.unwrap_or(f64::NAN),
                 regression_s = r.regression_s,
                 prediction_s = r.prediction_s,
                 solve_s = r.solve_s,

@@ -97,11 +97,11 @@ pub(super) fn iterate(
                 q_here.iter().skip(o).step_by(2).copied(),
             )
         };
-        let target_change = previous.as_ref().map_or(f64::INFINITY, |prev| {
-            rms_diff(targets.iter().copied(), prev.iter().copied())
-        });
+        let target_change = previous
+            .as_ref()
+            .map(|prev| rms_diff(targets.iter().copied(), prev.iter().copied()));
         let t = Instant::now();
-        let converged = target_change < p.tolerance;
+        let converged = target_change.is_some_and(|c| c < p.tolerance);
         let last = converged || iteration == p.iterations;
         q = if p.cross_fit && !last {
             Current::Folds(Box::new([

@@ -12,8 +12,8 @@ pub struct IterationReport {
     pub residual_r: f64,
     /// Bellman residual of Q_c.
     pub residual_c: f64,
-    /// RMS change of the targets since the previous iteration (infinite at the first).
-    pub target_change: f64,
+    /// RMS change of the targets since the previous iteration (none at the first).
+    pub target_change: Option<f64>,
     /// Seconds fitting the regressors.
     pub regression_s: f64,
     /// Seconds predicting Q at batch and next states.

@@ -64,10 +64,16 @@ pub struct Model {
 impl Model {
     /// The file bytes of this model.
     pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
-        let payload = postcard::to_stdvec(self).map_err(|e| ModelError::Corrupt {
+        let encode = |reason: String| ModelError::Corrupt {
             path: "<memory>".into(),
-            reason: format!("cannot encode: {e}"),
-        })?;
+            reason: format!("cannot encode: {reason}"),
+        };
+        let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
+        let policy = postcard::to_stdvec(&self.policy).map_err(|e| encode(e.to_string()))?;
+        let mut payload = Vec::with_capacity(8 + info.len() + policy.len());
+        payload.extend_from_slice(&(info.len() as u64).to_le_bytes());
+        payload.extend_from_slice(&info);
+        payload.extend_from_slice(&policy);
         let mut out = Vec::with_capacity(HEADER + payload.len() + 8);
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -155,10 +161,25 @@ impl Model {
                 reason: "checksum mismatch".into(),
             });
         }
-        let model: Model = postcard::from_bytes(payload).map_err(|e| ModelError::Corrupt {
+        let corrupt = |reason: String| ModelError::Corrupt {
             path: path.clone(),
-            reason: format!("cannot decode: {e}"),
-        })?;
+            reason,
+        };
+        if payload.len() < 8 {
+            return Err(corrupt("no training record".into()));
+        }
+        let mut info8 = [0u8; 8];
+        info8.copy_from_slice(&payload[..8]);
+        let info_len = u64::from_le_bytes(info8);
+        if info_len > (payload.len() - 8) as u64 {
+            return Err(corrupt("the training record runs past the payload".into()));
+        }
+        let (info, policy) = payload[8..].split_at(info_len as usize);
+        let info: TrainingInfo =
+            serde_json::from_slice(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
+        let policy: BudgetedPolicy =
+            postcard::from_bytes(policy).map_err(|e| corrupt(format!("cannot decode the policy: {e}")))?;
+        let model = Model { info, policy };
         model
             .validate()
             .map_err(|reason| ModelError::Invalid { path, reason })?;

@@ -161,28 +161,29 @@ impl Metrics {
     }
 
     /// Counts one answer.
-    fn answered(&self, route: Option<&str>, method: &Method, status: StatusCode, elapsed: Duration) {
-        let route = route
+    /// The index of a route template (`routes.len()` for none or unknown).
+    fn route_index(&self, route: Option<&str>) -> usize {
+        route
             .and_then(|r| self.routes.iter().position(|known| *known == r))
-            .unwrap_or(self.routes.len());
-        let method = method_index(method);
+            .unwrap_or(self.routes.len())
+    }
+
+    /// Counts one answer.
+    fn answered(&self, route: usize, method: usize, status: StatusCode, elapsed: Duration) {
         let key = series_key(route, method, status);
-        let cached = self
-            .http
-            .read()
-            .unwrap_or_else(PoisonError::into_inner)
-            .get(&key)
-            .cloned();
-        let series = match cached {
-            Some(s) => s,
-            None => {
-                let s = self.register_http(route, method, status);
-                let mut map = self.http.write().unwrap_or_else(PoisonError::into_inner);
-                map.entry(key).or_insert(s).clone()
-            }
-        };
-        series.requests.increment(1);
-        series.duration.record(elapsed.as_secs_f64());
+        let seconds = elapsed.as_secs_f64();
+        // The handles are used under the read lock: no clone, no refcount
+        // traffic on the hot path.
+        if let Some(s) = self.http.read().unwrap_or_else(PoisonError::into_inner).get(&key) {
+            s.requests.increment(1);
+            s.duration.record(seconds);
+            return;
+        }
+        let fresh = self.register_http(route, method, status);
+        let mut map = self.http.write().unwrap_or_else(PoisonError::into_inner);
+        let s = map.entry(key).or_insert(fresh);
+        s.requests.increment(1);
+        s.duration.record(seconds);
     }
 
     fn register_http(&self, route: usize, method: usize, status: StatusCode) -> HttpSeries {
@@ -276,15 +277,10 @@ fn method_index(method: &Method) -> usize {
 /// route template.
 pub(crate) async fn track(State(metrics): State<std::sync::Arc<Metrics>>, req: Request, next: Next) -> Response {
     let start = Instant::now();
-    let route = req.extensions().get::<MatchedPath>().cloned();
-    let method = req.method().clone();
+    let route = metrics.route_index(req.extensions().get::<MatchedPath>().map(MatchedPath::as_str));
+    let method = method_index(req.method());
     let response = next.run(req).await;
-    metrics.answered(
-        route.as_ref().map(MatchedPath::as_str),
-        &method,
-        response.status(),
-        start.elapsed(),
-    );
+    metrics.answered(route, method, response.status(), start.elapsed());
     response
 }
 
@@ -306,19 +302,19 @@ mod tests {
     fn answers_are_counted_by_template_method_and_status() {
         let m = metrics();
         let ms = Duration::from_millis(1);
-        m.answered(Some("/b/{id}"), &Method::POST, StatusCode::OK, ms);
-        m.answered(Some("/b/{id}"), &Method::POST, StatusCode::OK, ms);
-        m.answered(None, &Method::GET, StatusCode::NOT_FOUND, ms);
-        m.answered(
-            Some("/a"),
-            &Method::from_bytes(b"BREW").unwrap_or(Method::GET),
-            StatusCode::METHOD_NOT_ALLOWED,
-            ms,
-        );
+        let answer = |route: Option<&str>, method: &Method, status| {
+            m.answered(m.route_index(route), method_index(method), status, ms);
+        };
+        answer(Some("/b/{id}"), &Method::POST, StatusCode::OK);
+        answer(Some("/b/{id}"), &Method::POST, StatusCode::OK);
+        answer(None, &Method::GET, StatusCode::NOT_FOUND);
+        answer(Some("/nope"), &Method::GET, StatusCode::NOT_FOUND);
+        let brew = Method::from_bytes(b"BREW").unwrap_or(Method::GET);
+        answer(Some("/a"), &brew, StatusCode::METHOD_NOT_ALLOWED);
         let text = m.render(3);
         for line in [
             r#"bftq_http_requests_total{route="/b/{id}",method="POST",status="200"} 2"#,
-            r#"bftq_http_requests_total{route="unmatched",method="GET",status="404"} 1"#,
+            r#"bftq_http_requests_total{route="unmatched",method="GET",status="404"} 2"#,
             r#"bftq_http_requests_total{route="/a",method="other",status="405"} 1"#,
             r#"bftq_http_request_duration_seconds_bucket{route="/b/{id}",method="POST",status="200",le="0.001"} 2"#,
             r#"bftq_http_request_duration_seconds_count{route="/b/{id}",method="POST",status="200"} 2"#,
