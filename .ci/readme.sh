@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Runs the README's commands as printed: the blocks after `<!-- ci:NAME -->`
+# markers, and the quick start's `cargo run --release -- serve`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+export PATH="$root/target/release:$PATH"
+work=$(mktemp -d)
+trap 'kill "${server:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
+
+# The fenced block after marker $1 in README.md.
+block() {
+  awk -v m="<!-- ci:$1 -->" '
+    $0 == m { armed = 1; next }
+    armed && /^```/ { if (inside) exit; inside = 1; next }
+    inside { print }
+  ' README.md
+}
+
+for name in curl train default-model; do
+  [ -n "$(block "$name")" ] || { echo "README block ci:$name is missing"; exit 1; }
+done
+
+echo "--- quick start: cargo run --release -- serve"
+cargo run --locked --release -- serve > "$work/serve.log" 2>&1 &
+server=$!
+for _ in $(seq 1 100); do
+  curl -sf localhost:8080/health > /dev/null && break
+  sleep 0.2
+done
+curl -sf localhost:8080/health > /dev/null || { cat "$work/serve.log"; exit 1; }
+
+echo "--- README block ci:curl"
+block curl > "$work/curl.sh"
+(cd "$work" && bash -euo pipefail curl.sh) | tee "$work/curl.out"
+for want in '"status":"ok"' '"action":' '"next_budgets":' '"step":1' '204' '"state_dim":2' '"budget_grid":'; do
+  grep -q "$want" "$work/curl.out" || { echo "README curl output lacks $want"; exit 1; }
+done
+
+echo "--- SIGTERM drains and exits 0"
+kill -TERM "$server"
+wait "$server"
+server=
+
+echo "--- README block ci:train"
+block train > "$work/train.sh"
+(cd "$work" && bash -euo pipefail train.sh) > "$work/train.out"
+tail -n 20 "$work/train.out"
+
+echo "--- README block ci:default-model (must rebuild the embedded model bit for bit)"
+block default-model > "$work/model.sh"
+got=$(cd "$work" && bash -euo pipefail model.sh)
+want=$(bftq inspect --model models/paper-5x5.bftq | grep '"fingerprint"')
+echo "rebuilt: $got"
+echo "shipped: $want"
+[ "$got" = "$want" ] || { echo "the documented command does not rebuild models/paper-5x5.bftq"; exit 1; }
+
+echo "--- experiments and the optimum, small"
+bftq optimum --spacing 0.5 --budgets 0,0.1,0.3 --episodes 500
+bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacing 0.5 --out "$work/results" > /dev/null
+bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
+ls "$work/results/fig6" "$work/results/fig8"
+echo "README commands: ok"
