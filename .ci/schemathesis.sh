@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Schemathesis: property-based tests of openapi/openapi.yaml against a live
 # `bftq serve` (the release binary, built before by .ci/run). Installs its
-# own pinned schemathesis in a venv under target/, starts the server on a
-# free port, runs every check but one, stops the server. Exits non-zero on
-# any failure.
+# own pinned schemathesis (and openapi-spec-validator, which checks the
+# document first) in a venv under target/, starts the server on a free port,
+# runs every check but one, stops the server. Exits non-zero on any failure.
 #
 # Checks: all, except `use_after_free`: it expects a GET after a DELETE to
 # answer 404, but DELETE *ends* an episode (CONTRACTS §4): GET shows it with
@@ -18,6 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 version=4.32.5
+validator_version=0.9.0
 venv=target/ci-venv
 bin=target/release/bftq
 seed=${SCHEMATHESIS_SEED:-1}
@@ -28,11 +29,16 @@ if [[ ! -x $bin ]]; then
     exit 1
 fi
 
-if [[ "$("$venv/bin/schemathesis" --version 2>/dev/null || true)" != *"version $version"* ]]; then
-    echo "installing schemathesis $version in $venv"
+installed=$("$venv/bin/pip" freeze 2>/dev/null || true)
+if [[ $installed != *"schemathesis==$version"* || $installed != *"openapi-spec-validator==$validator_version"* ]]; then
+    echo "installing schemathesis $version and openapi-spec-validator $validator_version in $venv"
     python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$version"
+    "$venv/bin/pip" install --quiet --disable-pip-version-check \
+        "schemathesis==$version" "openapi-spec-validator==$validator_version"
 fi
+
+# The document itself first: valid OpenAPI 3.1.
+"$venv/bin/openapi-spec-validator" openapi/openapi.yaml
 
 work=$(mktemp -d target/schemathesis.XXXXXX)
 server_pid=

@@ -15,3 +15,4 @@ mod openapi;
 mod process;
 mod routes;
 mod spec;
+mod spec_doc;

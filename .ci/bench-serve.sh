@@ -1,0 +1,286 @@
+#!/usr/bin/env bash
+# Load benchmark of `bftq serve` (a measurement, not a test: CI does not run
+# it). The server runs on one worker pinned to CPU 0, wrk on CPU 1, 64
+# connections on loopback; every endpoint is measured against the same server
+# in the same run, so that their ratio means something on a noisy machine.
+#
+#   bash .ci/bench-serve.sh                 3 rounds of 10 s per endpoint, then memory
+#   ROUNDS=1 DURATION=3 bash .ci/bench-serve.sh     a quick look
+#   BFTQ_BIN=/path/to/bftq bash .ci/bench-serve.sh  another binary (default:
+#                                           cargo build --release, target/release/bftq)
+#
+# Throughput: GET /health, POST /v1/act (stateless, state [0,0], budget 0.2)
+# and POST /v1/episodes/{id}/act (state [0,0]) on 1024 episodes made
+# beforehand, taken in turn. Each round runs the three one after the other;
+# the tables give the median of the rounds (req/s, p50, p99 from wrk
+# --latency). Target: the episode act at >= 70% of /health's req/s, with p99
+# under 5 ms.
+#
+# Memory: a second server with --episode-ttl $TTL; VmRSS idle, right after
+# 100,000 episodes are created (and abandoned), after the TTL and a sweep,
+# and the same again for a second wave of 100,000: the TTL bounds it if the
+# second wave ends where the first did.
+#
+# Results: target/bench-serve/results.md (and the raw wrk output beside it).
+# Exit status: 0 when measured (the target is reported, not enforced; set
+# STRICT=1 to exit 1 when it is missed).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+OUT=$ROOT/target/bench-serve
+mkdir -p "$OUT"
+
+ROUNDS=${ROUNDS:-3}
+DURATION=${DURATION:-10}
+CONNS=${CONNS:-64}
+SERVER_CPU=${SERVER_CPU:-0}
+CLIENT_CPU=${CLIENT_CPU:-1}
+EPISODES=${EPISODES:-100000}
+TTL=${TTL:-30}
+BODY_ACT='{"state": [0, 0], "budget": 0.2}'
+BODY_EPISODE_ACT='{"state": [0, 0]}'
+
+step() { printf '\n==> %s\n' "$*"; }
+fail() {
+    printf 'bench-serve.sh: FAILED: %s\n' "$*" >&2
+    exit 1
+}
+
+SERVER_PID=
+stop_server() {
+    if [[ -n $SERVER_PID ]]; then
+        kill "$SERVER_PID" 2>/dev/null || true
+        wait "$SERVER_PID" 2>/dev/null || true
+        SERVER_PID=
+    fi
+}
+trap stop_server EXIT
+
+# --- tools and binary ----------------------------------------------------------
+if ! command -v wrk >/dev/null; then
+    echo "apt-get install wrk"
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null 2>&1 ||
+        { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null; } ||
+        fail "apt-get install wrk"
+fi
+for tool in taskset python3 curl; do
+    command -v "$tool" >/dev/null || fail "$tool is needed"
+done
+if [[ -z ${BFTQ_BIN:-} ]]; then
+    cargo build --release --locked --bin bftq
+    BFTQ_BIN=$ROOT/target/release/bftq
+fi
+[[ -x $BFTQ_BIN ]] || fail "no binary at $BFTQ_BIN"
+(($(nproc) >= 2)) || echo "warning: $(nproc) CPU: server and client share it"
+
+# Starts `bftq serve` on a free port pinned to SERVER_CPU, one worker, with
+# the extra flags given; sets SERVER_PID and URL.
+start_server() {
+    local log=$1
+    shift
+    taskset -c "$SERVER_CPU" "$BFTQ_BIN" serve --addr 127.0.0.1:0 --workers 1 "$@" >"$log" 2>"$log.err" &
+    SERVER_PID=$!
+    for _ in $(seq 1 100); do
+        if [[ -s $log ]]; then
+            break
+        fi
+        kill -0 "$SERVER_PID" 2>/dev/null || fail "the server did not start: $(cat "$log.err")"
+        sleep 0.1
+    done
+    local line
+    line=$(head -1 "$log")
+    [[ $line == "listening on http://"* ]] || fail "unexpected first line: $line"
+    URL=${line#listening on }
+    URL=${URL%% *}
+    echo "$line (pid $SERVER_PID)"
+    curl -fsS -m 2 "$URL/health" >/dev/null || fail "GET /health"
+}
+
+rss_kib() { awk '/^VmRSS:/ {print $2}' "/proc/$SERVER_PID/status"; }
+hwm_kib() { awk '/^VmHWM:/ {print $2}' "/proc/$SERVER_PID/status"; }
+mib() { python3 -c "import sys; print(f'{int(sys.argv[1]) / 1024:.1f}')" "$1"; }
+
+{
+    echo "machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
+    echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+    echo "binary: $BFTQ_BIN ($("$BFTQ_BIN" --version), $(file -b "$BFTQ_BIN" 2>/dev/null | cut -d, -f1-2 || echo '?'))"
+    echo "wrk: $(wrk -v 2>&1 | head -1 | cut -d' ' -f1-2)"
+} | tee "$OUT/machine.txt"
+
+# --- throughput ----------------------------------------------------------------
+step "throughput: server on CPU $SERVER_CPU (--workers 1), wrk on CPU $CLIENT_CPU, $CONNS connections, $ROUNDS x ${DURATION} s"
+start_server "$OUT/server.log"
+
+cat >"$OUT/act.lua" <<EOF
+wrk.method = "POST"
+wrk.body = '$BODY_ACT'
+wrk.headers["Content-Type"] = "application/json"
+EOF
+
+# 1024 episodes, made with one keep-alive connection; wrk takes them in turn.
+taskset -c "$CLIENT_CPU" python3 - "$URL" 1024 "$OUT/episode-act.lua" "$BODY_EPISODE_ACT" <<'EOF' || fail "creating the episodes"
+import http.client, json, sys, urllib.parse
+url, n, out, body = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+u = urllib.parse.urlsplit(url)
+c = http.client.HTTPConnection(u.hostname, u.port, timeout=10)
+ids = []
+for _ in range(n):
+    c.request("POST", "/v1/episodes", body='{"budget": 0.2}', headers={"Content-Type": "application/json"})
+    r = c.getresponse()
+    answer = r.read()
+    if r.status != 201:
+        sys.exit(f"POST /v1/episodes answered {r.status}: {answer!r}")
+    ids.append(json.loads(answer)["episode_id"])
+with open(out, "w") as f:
+    f.write("local ids = {\n" + "".join(f'  "{i}",\n' for i in ids) + "}\n")
+    f.write(f"""local body = '{body}'
+local headers = {{["Content-Type"] = "application/json"}}
+local i = 0
+request = function()
+  i = i % #ids + 1
+  return wrk.format("POST", "/v1/episodes/" .. ids[i] .. "/act", headers, body)
+end
+""")
+print(f"{len(ids)} episodes made")
+EOF
+
+# $1 name, $2 duration, then wrk's arguments after the URL's path.
+run_wrk() {
+    local name=$1 duration=$2 path=$3
+    shift 3
+    taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
+        fail "wrk $name: $(cat "$OUT/$name.txt")"
+    if grep -qE 'Non-2xx|Socket errors' "$OUT/$name.txt"; then
+        cat "$OUT/$name.txt"
+        fail "wrk $name: errors or non-2xx answers"
+    fi
+}
+
+declare -A PATHS=([health]=/health [act]=/v1/act [episode-act]=/v1/episodes)
+declare -A ARGS=([health]="" [act]="-s $OUT/act.lua" [episode-act]="-s $OUT/episode-act.lua")
+ENDPOINTS=(health act episode-act)
+
+echo "warm-up: 2 s each"
+for e in "${ENDPOINTS[@]}"; do
+    # shellcheck disable=SC2086 # ARGS holds words
+    run_wrk "warmup-$e" 2 "${PATHS[$e]}" ${ARGS[$e]}
+done
+for r in $(seq 1 "$ROUNDS"); do
+    for e in "${ENDPOINTS[@]}"; do
+        # shellcheck disable=SC2086
+        run_wrk "round$r-$e" "$DURATION" "${PATHS[$e]}" ${ARGS[$e]}
+        printf 'round %s %-12s %s\n' "$r" "$e" "$(grep -E '^Requests/sec' "$OUT/round$r-$e.txt")"
+    done
+done
+idle_after=$(rss_kib)
+stop_server
+
+# --- memory ----------------------------------------------------------------------
+step "memory: --episode-ttl $TTL, $EPISODES episodes created and abandoned, twice"
+start_server "$OUT/server-memory.log" --episode-ttl "$TTL" --max-episodes $((EPISODES * 2))
+sleep 1
+mem_idle=$(rss_kib)
+# Sweeps run every TTL/10 (1 s to 30 s): wait for the TTL, one sweep and 1 s.
+sweep=$(python3 -c "import sys; t=int(sys.argv[1]); print(min(max(t / 10, 1), 30))" "$TTL")
+declare -a MEM_ROWS=()
+for wave in 1 2; do
+    t0=$(date +%s.%N)
+    taskset -c "$CLIENT_CPU" python3 - "$URL" "$EPISODES" "$OUT/wave$wave-first-id" <<'EOF' || fail "creating $EPISODES episodes"
+# POST /v1/episodes n times, pipelined (HTTP/1.1) on 4 connections in
+# batches of 256 each, every answer checked to be a 201.
+import socket, sys, urllib.parse
+url, n, first_out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+u = urllib.parse.urlsplit(url)
+body = b'{"budget": 0.2}'
+req = (b"POST /v1/episodes HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\n"
+       b"Content-Length: %d\r\n\r\n" % len(body)) + body
+conns = [socket.create_connection((u.hostname, u.port), timeout=30) for _ in range(4)]
+left, first, batch = n, None, 256
+while left:
+    sent = []
+    for c in conns:
+        k = min(batch, left)
+        if k:
+            c.sendall(req * k)
+            sent.append((c, k))
+            left -= k
+    for c, k in sent:
+        buf = b""
+        while buf.count(b"HTTP/1.1 ") < k or not buf.endswith(b"}"):
+            chunk = c.recv(1 << 20)
+            if not chunk:
+                sys.exit("the server closed the connection")
+            buf += chunk
+        if buf.count(b"HTTP/1.1 201 ") != k:
+            sys.exit("POST /v1/episodes: not all 201: " + buf.split(b"HTTP/1.1 ")[1][:300].decode())
+        if first is None:
+            first = buf.split(b'"episode_id":"')[1].split(b'"')[0].decode()
+open(first_out, "w").write(first)
+EOF
+    made_in=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$t0" "$(date +%s.%N)")
+    after_create=$(rss_kib)
+    python3 -c "import sys; sys.exit(float(sys.argv[1]) >= float(sys.argv[2]))" "$made_in" "$TTL" ||
+        echo "warning: making them took longer than the TTL: some had expired before the last was made"
+    echo "wave $wave: $EPISODES episodes made in $made_in s (client on CPU $CLIENT_CPU): VmRSS $(mib "$after_create") MiB"
+    first_id=$(cat "$OUT/wave$wave-first-id")
+    wait_s=$(python3 -c "import sys; print(float(sys.argv[1]) + float(sys.argv[2]) + 1)" "$TTL" "$sweep")
+    sleep "$wait_s"
+    after_sweep=$(rss_kib)
+    code=$(curl -s -o /dev/null -w '%{http_code}' "$URL/v1/episodes/$first_id")
+    echo "wave $wave: after ${wait_s} s (TTL $TTL s + a sweep): VmRSS $(mib "$after_sweep") MiB; its first episode answers $code"
+    [[ $code == 404 ]] || fail "an abandoned episode is still there after its TTL (GET answered $code)"
+    MEM_ROWS+=("| wave $wave: right after $EPISODES episodes created | $(mib "$after_create") |")
+    MEM_ROWS+=("| wave $wave: after the TTL and a sweep (all expired: GET answers 404) | $(mib "$after_sweep") |")
+done
+mem_hwm=$(hwm_kib)
+stop_server
+
+# --- report ------------------------------------------------------------------------
+step "results"
+python3 - "$OUT" "$ROUNDS" "$DURATION" "$CONNS" <<'EOF' >"$OUT/throughput.md"
+import re, statistics, sys
+out, rounds, duration, conns = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+unit = {"us": 1e-3, "ms": 1.0, "s": 1e3}
+def parse(path):
+    text = open(path).read()
+    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", text).group(1))
+    lat = {}
+    for q in ("50", "99"):
+        m = re.search(rf"^\s+{q}%\s+([\d.]+)(us|ms|s)\s*$", text, re.M)
+        lat[q] = float(m.group(1)) * unit[m.group(2)]
+    return rps, lat["50"], lat["99"]
+names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
+med = {}
+print(f"Median of {rounds} rounds of {duration} s, {conns} connections, wrk -t1 on one CPU, server --workers 1 on the other.\n")
+print("| endpoint | req/s | p50 (ms) | p99 (ms) | req/s of each round |")
+print("|---|---:|---:|---:|---|")
+for e, name in names.items():
+    runs = [parse(f"{out}/round{r}-{e}.txt") for r in range(1, rounds + 1)]
+    rps, p50, p99 = (statistics.median(x[i] for x in runs) for i in range(3))
+    med[e] = (rps, p50, p99)
+    each = ", ".join(f"{x[0]:,.0f}" for x in runs)
+    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p99:.2f} | {each} |")
+ratio = med["episode-act"][0] / med["health"][0]
+ok = ratio >= 0.70 and med["episode-act"][2] < 5.0
+print(f"\nEpisode act / health: {ratio:.0%} of the throughput (target >= 70%), "
+      f"p99 {med['episode-act'][2]:.2f} ms (target < 5 ms): {'target met' if ok else 'TARGET MISSED'}.")
+open(f"{out}/target", "w").write("met" if ok else "missed")
+EOF
+{
+    echo
+    echo "Memory (VmRSS of the server, --episode-ttl $TTL, --workers 1):"
+    echo
+    echo "| when | VmRSS (MiB) |"
+    echo "|---|---:|"
+    echo "| idle, just started | $(mib "$mem_idle") |"
+    printf '%s\n' "${MEM_ROWS[@]}"
+    echo "| peak (VmHWM) | $(mib "$mem_hwm") |"
+    echo
+    echo "(The throughput server, after its runs on 1024 episodes: $(mib "$idle_after") MiB.)"
+} >"$OUT/memory.md"
+cat "$OUT/machine.txt" "$OUT/throughput.md" "$OUT/memory.md" | tee "$OUT/results.md"
+echo
+echo "raw wrk output and these tables: $OUT/"
+if [[ -n ${STRICT:-} && $(cat "$OUT/target") != met ]]; then
+    exit 1
+fi
