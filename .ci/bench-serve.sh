@@ -36,7 +36,7 @@ CONNS=${CONNS:-64}
 SERVER_CPU=${SERVER_CPU:-0}
 CLIENT_CPU=${CLIENT_CPU:-1}
 EPISODES=${EPISODES:-100000}
-TTL=${TTL:-30}
+TTL=${TTL:-10}
 BODY_ACT='{"state": [0, 0], "budget": 0.2}'
 BODY_EPISODE_ACT='{"state": [0, 0]}'
 

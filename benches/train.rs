@@ -158,7 +158,10 @@ fn compare_with_smartcore(runs: usize) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let runs: usize = std::env::var("BFTQ_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let runs: usize = std::env::var("BFTQ_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
     if let Some(i) = args.iter().position(|a| a == "--child") {
         let mode = match args.get(i + 1).map(String::as_str) {
             Some("feature") => BudgetMode::Feature,

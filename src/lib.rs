@@ -24,6 +24,27 @@
 //! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
 
+/// `FromStr` and `Display` for a unit enum by its kebab-case names (the
+/// names the CLI flags, config files and JSON use).
+macro_rules! kebab_enum_str {
+    ($t:ty, $($v:ident => $s:literal),+) => {
+        impl std::str::FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($s => Ok(<$t>::$v),)+
+                    _ => Err(format!("unknown value {s:?}: expected one of {}", [$($s),+].join(", "))),
+                }
+            }
+        }
+        impl std::fmt::Display for $t {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(match self { $(<$t>::$v => $s,)+ })
+            }
+        }
+    };
+}
+
 pub mod cli;
 pub mod dataset;
 pub mod env;

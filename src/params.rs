@@ -46,24 +46,6 @@ pub enum BudgetMode {
     Axis,
 }
 
-macro_rules! kebab_enum_str {
-    ($t:ty, $($v:ident => $s:literal),+) => {
-        impl std::str::FromStr for $t {
-            type Err = String;
-            fn from_str(s: &str) -> Result<Self, String> {
-                match s {
-                    $($s => Ok(<$t>::$v),)+
-                    _ => Err(format!("unknown value {s:?}: expected one of {}", [$($s),+].join(", "))),
-                }
-            }
-        }
-        impl std::fmt::Display for $t {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str(match self { $(<$t>::$v => $s,)+ })
-            }
-        }
-    };
-}
 kebab_enum_str!(Algorithm, Bftq => "bftq", Ftq => "ftq");
 kebab_enum_str!(BudgetMode, Feature => "feature", Axis => "axis");
 

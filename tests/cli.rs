@@ -47,8 +47,22 @@ fn train_exact(dir: &Path, csv: &str, budget_max: &str, extra: &[&str]) -> Strin
     let model = dir.join("model.bftq");
     let (data, model_s) = (data.to_str().unwrap(), model.to_str().unwrap());
     let mut args = vec![
-        "train", "--data", data, "--out", model_s, "--regressor", "tree", "--min-leaf", "1", "--gamma", "1",
-        "--gamma-c", "1", "--budget-max", budget_max, "--quiet",
+        "train",
+        "--data",
+        data,
+        "--out",
+        model_s,
+        "--regressor",
+        "tree",
+        "--min-leaf",
+        "1",
+        "--gamma",
+        "1",
+        "--gamma-c",
+        "1",
+        "--budget-max",
+        budget_max,
+        "--quiet",
     ];
     args.extend_from_slice(extra);
     ok(&args);
@@ -57,7 +71,10 @@ fn train_exact(dir: &Path, csv: &str, budget_max: &str, extra: &[&str]) -> Strin
 
 fn act(model: &str, state: &str, budget: f64, mode: &str) -> Value {
     let b = budget.to_string();
-    serde_json::from_str(&ok(&["act", "--model", model, "--state", state, "--budget", &b, "--mode", mode])).unwrap()
+    serde_json::from_str(&ok(&[
+        "act", "--model", model, "--state", state, "--budget", &b, "--mode", mode,
+    ]))
+    .unwrap()
 }
 
 fn num(v: &Value, key: &str) -> f64 {
@@ -76,7 +93,14 @@ fn fig1_through_train_and_act() {
             let d = act(&model, "1", 0.25, mode);
             assert!((num(&d, "expected_reward") - 2.5).abs() < 1e-6, "{d}");
             // The contract's decision fields.
-            for key in ["action", "probabilities", "next_budgets", "next_budget", "expected_reward", "expected_cost"] {
+            for key in [
+                "action",
+                "probabilities",
+                "next_budgets",
+                "next_budget",
+                "expected_reward",
+                "expected_cost",
+            ] {
                 assert!(d.get(key).is_some(), "{key} missing in {d}");
             }
         }
@@ -113,7 +137,18 @@ fn the_same_seed_gives_the_same_model_file() {
     let mut models = Vec::new();
     for name in ["m1", "m2"] {
         let m = dir.path().join(name);
-        ok(&["train", "--data", b, "--out", m.to_str().unwrap(), "--trees", "3", "--iterations", "3", "--quiet"]);
+        ok(&[
+            "train",
+            "--data",
+            b,
+            "--out",
+            m.to_str().unwrap(),
+            "--trees",
+            "3",
+            "--iterations",
+            "3",
+            "--quiet",
+        ]);
         models.push(bftq::model::Model::load(&m).unwrap());
     }
     // Everything but the measured timings is identical.
@@ -125,7 +160,11 @@ fn the_same_seed_gives_the_same_model_file() {
 #[test]
 fn bad_input_gives_one_line_with_the_place() {
     let dir = tempfile::tempdir().unwrap();
-    let bad = write(dir.path(), "bad.csv", "state_0,action,reward,cost,next_state_0,done\n1,0,0,0,1,1\n1,x,0,0,1,1\n");
+    let bad = write(
+        dir.path(),
+        "bad.csv",
+        "state_0,action,reward,cost,next_state_0,done\n1,0,0,0,1,1\n1,x,0,0,1,1\n",
+    );
     let model = dir.path().join("m.bftq");
     let m = model.to_str().unwrap();
     let err = fails(&["train", "--data", bad.to_str().unwrap(), "--out", m]);
@@ -137,7 +176,15 @@ fn bad_input_gives_one_line_with_the_place() {
     let err = fails(&["train", "--data", good.to_str().unwrap(), "--out", m, "--gamma", "2"]);
     assert!(err.contains("gamma"), "{err}");
     let junk = write(dir.path(), "junk.bftq", "not a model");
-    let err = fails(&["act", "--model", junk.to_str().unwrap(), "--state", "1", "--budget", "0.5"]);
+    let err = fails(&[
+        "act",
+        "--model",
+        junk.to_str().unwrap(),
+        "--state",
+        "1",
+        "--budget",
+        "0.5",
+    ]);
     assert!(err.contains("not a bftq model"), "{err}");
     let model = train_exact(dir.path(), FIG1, "1", &[]);
     let err = fails(&["act", "--model", &model, "--state", "1,2", "--budget", "0.5"]);
@@ -148,7 +195,15 @@ fn bad_input_gives_one_line_with_the_place() {
     bytes.truncate(bytes.len() / 2);
     let cut = dir.path().join("cut.bftq");
     std::fs::write(&cut, bytes).unwrap();
-    let err = fails(&["act", "--model", cut.to_str().unwrap(), "--state", "1", "--budget", "0.5"]);
+    let err = fails(&[
+        "act",
+        "--model",
+        cut.to_str().unwrap(),
+        "--state",
+        "1",
+        "--budget",
+        "0.5",
+    ]);
     assert!(err.contains("truncated"), "{err}");
 }
 
@@ -165,16 +220,50 @@ fn every_command_explains_itself() {
 fn generate_train_eval_on_the_built_in_world() {
     let dir = tempfile::tempdir().unwrap();
     let (b, m, svg) = (dir.path().join("b.csv"), dir.path().join("m"), dir.path().join("p.svg"));
-    ok(&["generate", "--transitions", "3000", "--seed", "1", "--out", b.to_str().unwrap()]);
-    ok(&["train", "--data", b.to_str().unwrap(), "--out", m.to_str().unwrap(), "--trees", "5", "--quiet"]);
+    ok(&[
+        "generate",
+        "--transitions",
+        "3000",
+        "--seed",
+        "1",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    ok(&[
+        "train",
+        "--data",
+        b.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+        "--trees",
+        "5",
+        "--quiet",
+    ]);
     let out = ok(&[
-        "eval", "--model", m.to_str().unwrap(), "--budgets", "0,0.2", "--episodes", "200", "--seed", "3", "--json",
-        "--plot", svg.to_str().unwrap(),
+        "eval",
+        "--model",
+        m.to_str().unwrap(),
+        "--budgets",
+        "0,0.2",
+        "--episodes",
+        "200",
+        "--seed",
+        "3",
+        "--json",
+        "--plot",
+        svg.to_str().unwrap(),
     ]);
     let rows: Value = serde_json::from_str(&out).unwrap();
     let rows = rows.as_array().unwrap();
     assert_eq!(rows.len(), 2);
-    for key in ["budget", "reward_mean", "cost_mean", "reward_std", "cost_std", "episodes"] {
+    for key in [
+        "budget",
+        "reward_mean",
+        "cost_mean",
+        "reward_std",
+        "cost_std",
+        "episodes",
+    ] {
         assert!(rows[0].get(key).is_some(), "{key}");
     }
     // Budget 0 is met exactly by stopping at once.
@@ -197,7 +286,9 @@ fn config_file_then_flags() {
     ok(&["train", "--data", d, "--out", m, "--config", c, "--quiet"]);
     // λ = 20 makes the risky action (10 - 20 * 1 < 0) worse than the safe one.
     assert_eq!(act(m, "1", 0.5, "fitted")["action"], 0);
-    ok(&["train", "--data", d, "--out", m, "--config", c, "--lambda", "5", "--quiet"]);
+    ok(&[
+        "train", "--data", d, "--out", m, "--config", c, "--lambda", "5", "--quiet",
+    ]);
     assert_eq!(act(m, "1", 0.5, "fitted")["action"], 1);
     let info: Value = serde_json::from_str(&ok(&["inspect", "--model", m])).unwrap();
     assert_eq!(info["algorithm"], "ftq");
@@ -215,7 +306,17 @@ fn random_worlds_feed_the_generator() {
     let world: Value = serde_json::from_str(&std::fs::read_to_string(&w).unwrap()).unwrap();
     assert_eq!(world["size"], 6);
     assert_eq!(world["holes"].as_array().unwrap().len(), 7); // 20% of 36 cells
-    ok(&["generate", "--world", w.to_str().unwrap(), "--transitions", "50", "--seed", "1", "--out", b.to_str().unwrap()]);
+    ok(&[
+        "generate",
+        "--world",
+        w.to_str().unwrap(),
+        "--transitions",
+        "50",
+        "--seed",
+        "1",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
     let text = std::fs::read_to_string(&b).unwrap();
     assert_eq!(text.lines().count(), 51);
     assert!(text.starts_with("state_0,state_1,action,reward,cost,next_state_0,next_state_1,done"));

@@ -456,4 +456,3 @@ fn file_round_trip() {
     write_csv_to(&mut mem, &b).expect("write");
     assert_eq!(std::fs::read(path).expect("read"), mem);
 }
-

@@ -63,7 +63,19 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     macro_rules! set {
         ($($field:ident),+) => { $(if let Some(v) = a.$field.clone() { p.$field = v; })+ };
     }
-    set!(algo, lambda, gamma, gamma_c, budget_max, budget_steps, iterations, tolerance, budget_mode, cross_fit, seed);
+    set!(
+        algo,
+        lambda,
+        gamma,
+        gamma_c,
+        budget_max,
+        budget_steps,
+        iterations,
+        tolerance,
+        budget_mode,
+        cross_fit,
+        seed
+    );
     if let Some(v) = a.regressor {
         p.regressor.kind = v;
     }
@@ -118,9 +130,7 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
 
 fn act_cmd(a: ActArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
-    let d = model
-        .policy
-        .act(&a.state, a.budget, a.mode, &mut Rng::new(a.seed))?;
+    let d = model.policy.act(&a.state, a.budget, a.mode, &mut Rng::new(a.seed))?;
     say!("{}", serde_json::to_string_pretty(&d)?);
     Ok(())
 }
@@ -211,7 +221,15 @@ pub fn frontier_plot(results: &[BudgetResult], title: &str) -> SvgPlot {
             color: "#1f77b4".into(),
             points: results
                 .iter()
-                .map(|r| (r.cost_mean, r.reward_mean, r.cost_ci95, r.reward_ci95, format!("β={}", r.budget)))
+                .map(|r| {
+                    (
+                        r.cost_mean,
+                        r.reward_mean,
+                        r.cost_ci95,
+                        r.reward_ci95,
+                        format!("β={}", r.budget),
+                    )
+                })
                 .collect(),
             line: true,
             markers: true,
@@ -254,10 +272,19 @@ fn health_cmd(a: HealthArgs) -> Result<()> {
     let mut stream = TcpStream::connect_timeout(&addr, timeout).with_context(|| format!("connect to {addr}"))?;
     stream.set_read_timeout(Some(timeout))?;
     stream.set_write_timeout(Some(timeout))?;
-    write!(stream, "GET /health HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n")?;
+    write!(
+        stream,
+        "GET /health HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )?;
     let mut answer = Vec::new();
-    stream.read_to_end(&mut answer).with_context(|| format!("read from {addr}"))?;
-    let status_line = String::from_utf8_lossy(&answer).lines().next().unwrap_or_default().to_string();
+    stream
+        .read_to_end(&mut answer)
+        .with_context(|| format!("read from {addr}"))?;
+    let status_line = String::from_utf8_lossy(&answer)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string();
     if status_line.split_whitespace().nth(1) == Some("200") {
         say!("ok: {addr} answered {status_line}");
         Ok(())
@@ -294,7 +321,11 @@ fn optimum_cmd(a: OptimumArgs) -> Result<()> {
     );
     say!(
         "{:>8} {:>10} {:>10} {:>18} {:>18}",
-        "budget", "LP reward", "LP cost", "simulated reward", "simulated cost"
+        "budget",
+        "LP reward",
+        "LP cost",
+        "simulated reward",
+        "simulated cost"
     );
     for p in &r.points {
         say!(

@@ -98,7 +98,10 @@ fn bar(len: usize, what: &str) -> ProgressBar {
 /// Runs the experiment and writes its files.
 pub fn run(a: ExperimentArgs) -> Result<()> {
     let cfg = config(&a);
-    anyhow::ensure!(cfg.runs >= 1 && cfg.episodes >= 1 && cfg.transitions >= 1, "runs, episodes and transitions must be >= 1");
+    anyhow::ensure!(
+        cfg.runs >= 1 && cfg.episodes >= 1 && cfg.transitions >= 1,
+        "runs, episodes and transitions must be >= 1"
+    );
     let dir = a.out.join(format!("{:?}", a.which).to_lowercase());
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     match a.which {
@@ -129,8 +132,14 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             };
             write_json(&dir.join("points.json"), &(&cfg, &points, &optimum))?;
             let title = match a.which {
-                Which::Fig6 => format!("Fig. 6: {} batches of one 5x5 world, {} episodes each", cfg.runs, cfg.episodes),
-                _ => format!("Fig. 7: {} random 10x10 worlds, {} episodes each", cfg.runs, cfg.episodes),
+                Which::Fig6 => format!(
+                    "Fig. 6: {} batches of one 5x5 world, {} episodes each",
+                    cfg.runs, cfg.episodes
+                ),
+                _ => format!(
+                    "Fig. 7: {} random 10x10 worlds, {} episodes each",
+                    cfg.runs, cfg.episodes
+                ),
             };
             let mut plot = frontier_svg(&title, &points);
             if let Some(o) = &optimum {
@@ -146,7 +155,10 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             let world = random_world(10, cfg.seed);
             write(&dir.join("world.json"), world.to_json_pretty().as_bytes())?;
             let panels = fig8(&world, &cfg, &[0.1, 0.2, 0.6], 30)?;
-            write(&dir.join("trajectories.svg"), trajectories_svg(&world, &panels).as_bytes())?;
+            write(
+                &dir.join("trajectories.svg"),
+                trajectories_svg(&world, &panels).as_bytes(),
+            )?;
             for (b, eps) in &panels {
                 let n = eps.len() as f64;
                 say!(
@@ -223,7 +235,10 @@ fn optimum_series(o: &OptimumReport) -> Series {
     Series {
         name: format!("optimum (LP, spacing {:.2}, simulated)", o.spacing),
         color: "#2ca02c".into(),
-        points: frontier(o).into_iter().map(|(c, r)| (c, r, 0.0, 0.0, String::new())).collect(),
+        points: frontier(o)
+            .into_iter()
+            .map(|(c, r)| (c, r, 0.0, 0.0, String::new()))
+            .collect(),
         line: true,
         markers: false,
     }
@@ -231,15 +246,29 @@ fn optimum_series(o: &OptimumReport) -> Series {
 
 fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mut dyn Write) -> std::io::Result<()> {
     let f = optimum.map(frontier);
-    write!(out, "| method | β or λ | reward | reward std | cost | cost std | cost - β |")?;
+    write!(
+        out,
+        "| method | β or λ | reward | reward std | cost | cost std | cost - β |"
+    )?;
     if f.is_some() {
-        write!(out, " optimum at β | gap at β | optimum at this cost | gap at this cost |")?;
+        write!(
+            out,
+            " optimum at β | gap at β | optimum at this cost | gap at this cost |"
+        )?;
     }
     writeln!(out)?;
-    writeln!(out, "|---|---|---|---|---|---|---|{}", if f.is_some() { "---|---|---|---|" } else { "" })?;
+    writeln!(
+        out,
+        "|---|---|---|---|---|---|---|{}",
+        if f.is_some() { "---|---|---|---|" } else { "" }
+    )?;
     for p in points {
         let bftq = p.method == "bftq";
-        let over = if bftq { format!("{:+.3}", p.cost_mean - p.setting) } else { String::new() };
+        let over = if bftq {
+            format!("{:+.3}", p.cost_mean - p.setting)
+        } else {
+            String::new()
+        };
         write!(
             out,
             "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {over} |",
@@ -263,4 +292,3 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
     }
     Ok(())
 }
-

@@ -196,7 +196,16 @@ pub fn fig8(
         .enumerate()
         .map(|(j, &b)| {
             let eps = (0..episodes as u64)
-                .map(|e| rollout(&model.policy, world, b, cfg.mode, &mut Rng::stream(cfg.seed, (j as u64) << 32 | e), true))
+                .map(|e| {
+                    rollout(
+                        &model.policy,
+                        world,
+                        b,
+                        cfg.mode,
+                        &mut Rng::stream(cfg.seed, (j as u64) << 32 | e),
+                        true,
+                    )
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             Ok((b, eps))
         })

@@ -34,7 +34,9 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
     let (gamma, gamma_c, lambda) = (p.gamma, p.gamma_c, p.lambda);
     let by_action = ByAction::new(batch, n_actions);
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
-        let blocks = select.chunks_exact(n_actions * 2).zip(value.chunks_exact(n_actions * 2));
+        let blocks = select
+            .chunks_exact(n_actions * 2)
+            .zip(value.chunks_exact(n_actions * 2));
         for (&i, (select, value)) in live.iter().zip(blocks) {
             let a = greedy(select, lambda);
             targets[2 * i] += gamma * value[2 * a];

@@ -34,10 +34,7 @@ pub(super) fn iterate(
     let block = n_actions * k * 2;
     // Only non-terminal rows bootstrap from their next state.
     let live: Vec<usize> = (0..n).filter(|&i| !batch.dones[i]).collect();
-    let live_next: Vec<f64> = live
-        .iter()
-        .flat_map(|&i| batch.next_state(i).iter().copied())
-        .collect();
+    let live_next: Vec<f64> = live.iter().flat_map(|&i| batch.next_state(i).iter().copied()).collect();
     // Cross-fitting folds: alternate rows.
     let fold = |i: usize| i % 2;
     let folds = [
@@ -87,7 +84,11 @@ pub(super) fn iterate(
             prediction_s = t.elapsed().as_secs_f64();
             let t = Instant::now();
             targets.copy_from_slice(&immediate);
-            let value = if matches!(q, Current::Folds(_)) { &q_other } else { &q_next };
+            let value = if matches!(q, Current::Folds(_)) {
+                &q_other
+            } else {
+                &q_next
+            };
             bootstrap(&live, &q_next, value, &mut targets);
             solve_s = t.elapsed().as_secs_f64();
         }

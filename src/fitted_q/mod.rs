@@ -20,7 +20,6 @@ pub use ftq::{FTQ_GRID, greedy};
 pub use q::{QFunctions, QScratch, hull_points};
 pub use report::{IterationReport, Observer, TrainReport};
 
-
 use crate::dataset::Batch;
 use crate::params::{Algorithm, ValidTrainParams};
 use crate::regressor::Rows;
@@ -90,7 +89,12 @@ pub fn train(
     if params.get().cross_fit {
         for parity in 0..2 {
             let mut in_fold = vec![false; n_actions];
-            batch.actions.iter().skip(parity).step_by(2).for_each(|&a| in_fold[a] = true);
+            batch
+                .actions
+                .iter()
+                .skip(parity)
+                .step_by(2)
+                .for_each(|&a| in_fold[a] = true);
             if let Some(action) = in_fold.iter().position(|s| !s) {
                 return Err(TrainError::CrossFitFold { action });
             }

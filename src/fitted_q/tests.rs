@@ -202,9 +202,13 @@ fn cross_fitting_solves_the_toy_problems_too() {
         ..exact_params(5.0, BudgetMode::Axis)
     };
     let policy = policy_of(&batch, params.clone());
-    let d = policy.act(&one_hot(0, 3), 1.5, Mode::Hull, &mut Rng::new(0)).expect("acts");
+    let d = policy
+        .act(&one_hot(0, 3), 1.5, Mode::Hull, &mut Rng::new(0))
+        .expect("acts");
     assert!(close(d.expected_reward, 6.0), "{d:?}");
-    let d = policy.act(&one_hot(0, 3), 2.5, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    let d = policy
+        .act(&one_hot(0, 3), 2.5, Mode::Fitted, &mut Rng::new(0))
+        .expect("acts");
     assert!(close(d.expected_reward, 10.5), "{d:?}");
     // A fold without an action is refused.
     let checked = params.check().expect("valid");

@@ -19,25 +19,7 @@ pub enum Mode {
     Hull,
 }
 
-impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "fitted" => Ok(Mode::Fitted),
-            "hull" => Ok(Mode::Hull),
-            _ => Err(format!("unknown mode {s:?}: expected fitted or hull")),
-        }
-    }
-}
-
-impl std::fmt::Display for Mode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Mode::Fitted => "fitted",
-            Mode::Hull => "hull",
-        })
-    }
-}
+kebab_enum_str!(Mode, Fitted => "fitted", Hull => "hull");
 
 /// A trained policy: Q-functions, and for BFTQ the fitted π and b.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -16,25 +16,7 @@ pub enum RegressorKind {
     ExtraTrees,
 }
 
-impl std::str::FromStr for RegressorKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "tree" => Ok(RegressorKind::Tree),
-            "extra-trees" => Ok(RegressorKind::ExtraTrees),
-            _ => Err(format!("unknown regressor {s:?}: expected tree or extra-trees")),
-        }
-    }
-}
-
-impl std::fmt::Display for RegressorKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            RegressorKind::Tree => "tree",
-            RegressorKind::ExtraTrees => "extra-trees",
-        })
-    }
-}
+kebab_enum_str!(RegressorKind, Tree => "tree", ExtraTrees => "extra-trees");
 
 /// Settings of a tree ensemble, as a user gives them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
