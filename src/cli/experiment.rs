@@ -36,7 +36,7 @@ pub struct ExperimentArgs {
     /// Test episodes per budget or λ. [default: 1000]
     #[arg(long)]
     pub episodes: Option<usize>,
-    /// Transitions per batch. [default: 15000 for fig6, 30000 for fig7 and fig8]
+    /// Transitions per batch. [default: 15000 for fig6, 20000 for fig7 and fig8]
     #[arg(long)]
     pub transitions: Option<usize>,
     /// Trees of the extra-trees ensembles. [default: 10]

@@ -46,13 +46,14 @@ impl ExperimentConfig {
     }
 
     /// The paper's Fig. 7 settings: 30 random 10x10 worlds (20% holes), the
-    /// same methods; more transitions and iterations for the larger world.
+    /// same methods; more transitions, and iterations enough for the ~18
+    /// steps from the start to the goal.
     pub fn fig7() -> Self {
         ExperimentConfig {
             runs: 30,
-            transitions: 30_000,
+            transitions: 20_000,
             train: TrainParams {
-                iterations: 25,
+                iterations: 20,
                 ..TrainParams::default()
             },
             ..ExperimentConfig::fig6()
