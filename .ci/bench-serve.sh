@@ -11,19 +11,23 @@
 #
 # Throughput: GET /health, POST /v1/act (stateless, state [0,0], budget 0.2)
 # and POST /v1/episodes/{id}/act (state [0,0]) on 1024 episodes made
-# beforehand, taken in turn. Each round runs the three one after the other;
-# the tables give the median of the rounds (req/s, p50, p99 from wrk
-# --latency). Target: the episode act at >= 70% of /health's req/s, with p99
-# under 5 ms.
+# beforehand, taken in turn. After a 2 s warm-up of each, every round runs the
+# three one after the other; the tables give the median of the rounds
+# (req/s, p50 and p99 from wrk --latency, and the server's CPU time per
+# request from /proc, the figure that other load on the machine moves
+# least). Target: the episode act at >= 70% of /health's req/s, p99 < 5 ms.
 #
-# Memory: a second server with --episode-ttl $TTL; VmRSS idle, right after
-# 100,000 episodes are created (and abandoned), after the TTL and a sweep,
-# and the same again for a second wave of 100,000: the TTL bounds it if the
-# second wave ends where the first did.
+# Memory: a second server with --episode-ttl $TTL (default 10 s), room for all
+# the episodes (--max-episodes 2 x 100,000, so that only the TTL bounds
+# them); VmRSS idle, right after 100,000 episodes are created (pipelined on 4
+# connections, then abandoned), after the TTL and a sweep (the first one made
+# must answer 404 by then), and the same for a second wave: the TTL bounds
+# memory if the second wave ends where the first did.
 #
 # Results: target/bench-serve/results.md (and the raw wrk output beside it).
 # Exit status: 0 when measured (the target is reported, not enforced; set
-# STRICT=1 to exit 1 when it is missed).
+# STRICT=1 to exit 1 when it is missed). Knobs: ROUNDS DURATION CONNS
+# SERVER_CPU CLIENT_CPU EPISODES TTL BFTQ_BIN.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -145,15 +149,21 @@ print(f"{len(ids)} episodes made")
 EOF
 
 # $1 name, $2 duration, then wrk's arguments after the URL's path.
+# Also writes the server's CPU time over the run (utime + stime, in clock
+# ticks) to $OUT/$name.cpu: CPU per request is the figure that the load on
+# the rest of the machine moves least.
+cpu_ticks() { awk '{print $14 + $15}' "/proc/$SERVER_PID/stat"; }
 run_wrk() {
-    local name=$1 duration=$2 path=$3
+    local name=$1 duration=$2 path=$3 before
     shift 3
+    before=$(cpu_ticks)
     taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
         fail "wrk $name: $(cat "$OUT/$name.txt")"
     if grep -qE 'Non-2xx|Socket errors' "$OUT/$name.txt"; then
         cat "$OUT/$name.txt"
         fail "wrk $name: errors or non-2xx answers"
     fi
+    echo "$(($(cpu_ticks) - before)) $(getconf CLK_TCK)" >"$OUT/$name.cpu"
 }
 
 declare -A PATHS=([health]=/health [act]=/v1/act [episode-act]=/v1/episodes)
@@ -248,18 +258,20 @@ def parse(path):
     for q in ("50", "99"):
         m = re.search(rf"^\s+{q}%\s+([\d.]+)(us|ms|s)\s*$", text, re.M)
         lat[q] = float(m.group(1)) * unit[m.group(2)]
-    return rps, lat["50"], lat["99"]
+    done = int(re.search(r"(\d+) requests in", text).group(1))
+    ticks, hz = map(int, open(path[:-4] + ".cpu").read().split())
+    return rps, lat["50"], lat["99"], ticks / hz / done * 1e6
 names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
 med = {}
 print(f"Median of {rounds} rounds of {duration} s, {conns} connections, wrk -t1 on one CPU, server --workers 1 on the other.\n")
-print("| endpoint | req/s | p50 (ms) | p99 (ms) | req/s of each round |")
-print("|---|---:|---:|---:|---|")
+print("| endpoint | req/s | p50 (ms) | p99 (ms) | server CPU per request (µs) | req/s of each round |")
+print("|---|---:|---:|---:|---:|---|")
 for e, name in names.items():
     runs = [parse(f"{out}/round{r}-{e}.txt") for r in range(1, rounds + 1)]
-    rps, p50, p99 = (statistics.median(x[i] for x in runs) for i in range(3))
-    med[e] = (rps, p50, p99)
+    rps, p50, p99, cpu = (statistics.median(x[i] for x in runs) for i in range(4))
+    med[e] = (rps, p50, p99, cpu)
     each = ", ".join(f"{x[0]:,.0f}" for x in runs)
-    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p99:.2f} | {each} |")
+    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p99:.2f} | {cpu:.1f} | {each} |")
 ratio = med["episode-act"][0] / med["health"][0]
 ok = ratio >= 0.70 and med["episode-act"][2] < 5.0
 print(f"\nEpisode act / health: {ratio:.0%} of the throughput (target >= 70%), "

@@ -65,14 +65,16 @@ cleanup() {
     fi
     podman rm -f -t 0 "$NAME" >/dev/null 2>&1 || true
     if [[ -n ${COMPOSE:-} ]]; then
-        BFTQ_PORT=$COMPOSE_PORT "$COMPOSE" -f docker/compose.yaml down -t 0 >/dev/null 2>&1 || true
+        BFTQ_PORT=127.0.0.1:$COMPOSE_PORT "$COMPOSE" -f docker/compose.yaml down -t 0 >/dev/null 2>&1 || true
     fi
     if [[ -z ${KEEP:-} ]]; then
         podman rmi -f "$IMAGE" localhost/bftq:latest >/dev/null 2>&1 || true
     fi
-    # Untagged build-stage images (they carry the stand-in's label); the
-    # stand-in itself and buildah's cache mounts stay for the next run.
+    # Untagged images of earlier builds (they carry the stand-in's label or
+    # the runtime stage's); the stand-in itself and buildah's cache mounts
+    # stay for the next run.
     podman image prune -f --filter label=bftq.standin >/dev/null 2>&1 || true
+    podman image prune -f --filter label=org.opencontainers.image.title=bftq >/dev/null 2>&1 || true
 }
 trap cleanup EXIT
 
@@ -97,7 +99,7 @@ fi
 COMPOSE=$WORK/venv/bin/podman-compose
 podman --version
 "$WORK/venv/bin/hadolint" --version
-"$COMPOSE" --version 2>/dev/null | tail -1
+"$COMPOSE" --version 2>/dev/null | grep -i "podman-compose" || true
 
 # A private containers.conf: runc (crun is absent or fails in this sandbox),
 # ulimits the sandbox can grant (it lacks CAP_SYS_RESOURCE). podman-compose
@@ -172,7 +174,6 @@ EOF
     tc=$rootfs/usr/local/rustup/toolchains/1.95.0-$host
     mkdir -p "$tc" "$rootfs/usr/local/cargo/bin"
     excludes=(--exclude=./share/doc)
-    keep_components=()
     for dir in "$sysroot"/lib/rustlib/*/; do
         target=$(basename "$dir")
         [[ -d $dir/lib && $target != "$host" ]] || continue
@@ -396,7 +397,7 @@ podman rm "$NAME" >/dev/null 2> >(no_timer_noise)
 
 # --- compose -----------------------------------------------------------------
 step "docker/compose.yaml with podman-compose (image localhost/bftq:latest, port $COMPOSE_PORT)"
-export BFTQ_PORT=$COMPOSE_PORT
+export BFTQ_PORT=127.0.0.1:$COMPOSE_PORT
 "$COMPOSE" -f docker/compose.yaml config >"$WORK/compose-config.yaml" 2>"$WORK/compose.err" ||
     { cat "$WORK/compose.err"; fail "podman-compose config"; }
 "$COMPOSE" -f docker/compose.yaml up -d >"$WORK/compose-up.log" 2>&1 ||
@@ -411,6 +412,10 @@ for _ in $(seq 1 100); do
 done
 [[ -n $ready ]] || { cat "$WORK/compose-up.log"; fail "compose: no /health on port $COMPOSE_PORT"; }
 echo "GET /health on $COMPOSE_PORT -> 200"
+service=$(podman ps --filter label=com.docker.compose.project=bftq --format '{{.Names}}' | head -1)
+ro=$(podman container inspect --format '{{.HostConfig.ReadonlyRootfs}} {{.HostConfig.CapDrop}}' "$service" 2>/dev/null || echo "?")
+echo "the service's container: read-only root, dropped capabilities: $ro"
+[[ $ro == true* ]] || fail "compose: the container's root is not read-only ($ro)"
 "$COMPOSE" -f docker/compose.yaml down -t 20 >"$WORK/compose-down.log" 2>&1 ||
     { cat "$WORK/compose-down.log"; fail "podman-compose down"; }
 echo "down"
