@@ -12,10 +12,15 @@
 # Throughput: GET /health, POST /v1/act (stateless, state [0,0], budget 0.2)
 # and POST /v1/episodes/{id}/act (state [0,0]) on 1024 episodes made
 # beforehand, taken in turn. After a 2 s warm-up of each, every round runs the
-# three one after the other; the tables give the median of the rounds
-# (req/s, p50 and p99 from wrk --latency, and the server's CPU time per
-# request from /proc, the figure that other load on the machine moves
-# least). Target: the episode act at >= 70% of /health's req/s, p99 < 5 ms.
+# three one after the other. A round is "busy" when another process held the
+# server's CPU for more than 2% of a run (/proc/PID/task/*/schedstat); rounds
+# go on until ROUNDS quiet ones (at most MAX_ROUNDS), and the tables give the
+# medians of those: req/s; p50/p90/p99 of the requests made (from wrk's full
+# histogram, with wrk's coordinated-omission correction undone) beside wrk's
+# own corrected p99; the server's CPU time per request; its wait for a CPU
+# and the hypervisor's steal. The episode-act/health ratio is taken within
+# each round, then the median. Target: the episode act at >= 70% of
+# /health's req/s, p99 < 5 ms.
 #
 # Memory: a second server with --episode-ttl $TTL (default 10 s), room for all
 # the episodes (--max-episodes 2 x 100,000, so that only the TTL bounds
@@ -26,8 +31,8 @@
 #
 # Results: target/bench-serve/results.md (and the raw wrk output beside it).
 # Exit status: 0 when measured (the target is reported, not enforced; set
-# STRICT=1 to exit 1 when it is missed). Knobs: ROUNDS DURATION CONNS
-# SERVER_CPU CLIENT_CPU EPISODES TTL BFTQ_BIN.
+# STRICT=1 to exit 1 when it is missed). Knobs: ROUNDS MAX_ROUNDS DURATION CONNS
+# SERVER_CPU CLIENT_CPU NICE EPISODES TTL BFTQ_BIN.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -35,8 +40,12 @@ OUT=$ROOT/target/bench-serve
 mkdir -p "$OUT"
 
 ROUNDS=${ROUNDS:-3}
+MAX_ROUNDS=${MAX_ROUNDS:-$((ROUNDS * 3))}
 DURATION=${DURATION:-10}
 CONNS=${CONNS:-64}
+# A negative NICE (e.g. -10) gives the server and wrk priority over other
+# work on the machine, which then waits while they run.
+NICE=${NICE:-0}
 SERVER_CPU=${SERVER_CPU:-0}
 CLIENT_CPU=${CLIENT_CPU:-1}
 EPISODES=${EPISODES:-100000}
@@ -82,7 +91,11 @@ fi
 start_server() {
     local log=$1
     shift
-    taskset -c "$SERVER_CPU" "$BFTQ_BIN" serve --addr 127.0.0.1:0 --workers 1 "$@" >"$log" 2>"$log.err" &
+    # Emptied here, not by the redirection below: that happens in the
+    # background process, maybe after the first look at the file.
+    : >"$log"
+    : >"$log.err"
+    nice -n "$NICE" taskset -c "$SERVER_CPU" "$BFTQ_BIN" serve --addr 127.0.0.1:0 --workers 1 "$@" >"$log" 2>"$log.err" &
     SERVER_PID=$!
     for _ in $(seq 1 100); do
         if [[ -s $log ]]; then
@@ -97,16 +110,24 @@ start_server() {
     URL=${line#listening on }
     URL=${URL%% *}
     echo "$line (pid $SERVER_PID)"
-    curl -fsS -m 2 "$URL/health" >/dev/null || fail "GET /health"
+    for _ in $(seq 1 20); do
+        curl -fsS -m 2 "$URL/health" >/dev/null 2>&1 && return 0
+        sleep 0.1
+    done
+    fail "GET $URL/health: no answer (stdout: $(cat "$log"); stderr: $(cat "$log.err"))"
 }
 
+# bftq_live_episodes from GET /metrics, or "?" (a server without it).
+live_episodes() {
+    curl -fsS -m 5 "$URL/metrics" 2>/dev/null | awk '/^bftq_live_episodes[ {]/ {v = $NF} END {print (v == "" ? "?" : v)}'
+}
 rss_kib() { awk '/^VmRSS:/ {print $2}' "/proc/$SERVER_PID/status"; }
 hwm_kib() { awk '/^VmHWM:/ {print $2}' "/proc/$SERVER_PID/status"; }
 mib() { python3 -c "import sys; print(f'{int(sys.argv[1]) / 1024:.1f}')" "$1"; }
 
 {
     echo "machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
-    echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+    echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg); server and wrk at nice $NICE"
     echo "binary: $BFTQ_BIN ($("$BFTQ_BIN" --version), $(file -b "$BFTQ_BIN" 2>/dev/null | cut -d, -f1-2 || echo '?'))"
     echo "wrk: $(wrk -v 2>&1 | head -1 | cut -d' ' -f1-2)"
 } | tee "$OUT/machine.txt"
@@ -115,7 +136,22 @@ mib() { python3 -c "import sys; print(f'{int(sys.argv[1]) / 1024:.1f}')" "$1"; }
 step "throughput: server on CPU $SERVER_CPU (--workers 1), wrk on CPU $CLIENT_CPU, $CONNS connections, $ROUNDS x ${DURATION} s"
 start_server "$OUT/server.log"
 
-cat >"$OUT/act.lua" <<EOF
+# Every run's script ends with done(), which writes wrk's whole latency
+# histogram (value in µs, count) to $WRK_HIST, so that the report can also
+# give the latencies the requests really had (see below).
+cat >"$OUT/done.lua" <<'EOF'
+done = function(summary, latency, requests)
+  local f = assert(io.open(os.getenv("WRK_HIST"), "w"))
+  f:write(string.format("%d %d %d\n", summary.duration, summary.requests, tonumber(os.getenv("WRK_CONNS"))))
+  for i = 1, #latency do
+    local value, count = latency(i)
+    f:write(string.format("%d %d\n", value, count))
+  end
+  f:close()
+end
+EOF
+cp "$OUT/done.lua" "$OUT/health.lua"
+cat - "$OUT/done.lua" >"$OUT/act.lua" <<EOF
 wrk.method = "POST"
 wrk.body = '$BODY_ACT'
 wrk.headers["Content-Type"] = "application/json"
@@ -147,27 +183,37 @@ end
 """)
 print(f"{len(ids)} episodes made")
 EOF
+cat "$OUT/done.lua" >>"$OUT/episode-act.lua"
 
-# $1 name, $2 duration, then wrk's arguments after the URL's path.
-# Also writes the server's CPU time over the run (utime + stime, in clock
-# ticks) to $OUT/$name.cpu: CPU per request is the figure that the load on
-# the rest of the machine moves least.
-cpu_ticks() { awk '{print $14 + $15}' "/proc/$SERVER_PID/stat"; }
+# $1 name, $2 duration, then wrk's arguments after the URL's path. Beside
+# wrk's output, $OUT/$name.sched gets what the machine did to the run:
+# - the server's CPU time (utime + stime, clock ticks): CPU per request is
+#   the figure that other load on the machine moves least;
+# - how long the server's threads were runnable but waiting for a CPU
+#   (/proc/PID/task/*/schedstat, ns): other processes on its CPU;
+# - the steal time of the two CPUs (/proc/stat, ticks): the hypervisor.
+sched_now() {
+    local cpu wait steal
+    cpu=$(awk '{print $14 + $15}' "/proc/$SERVER_PID/stat")
+    wait=$(cat /proc/"$SERVER_PID"/task/*/schedstat | awk '{s += $2} END {printf "%.0f", s}')
+    steal=$(awk -v a="cpu$SERVER_CPU" -v b="cpu$CLIENT_CPU" '$1 == a || $1 == b {s += $9} END {printf "%.0f", s}' /proc/stat)
+    echo "$cpu $wait $steal"
+}
 run_wrk() {
     local name=$1 duration=$2 path=$3 before
     shift 3
-    before=$(cpu_ticks)
-    taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
+    before=$(sched_now)
+    WRK_HIST=$OUT/$name.hist WRK_CONNS=$CONNS nice -n "$NICE" taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
         fail "wrk $name: $(cat "$OUT/$name.txt")"
     if grep -qE 'Non-2xx|Socket errors' "$OUT/$name.txt"; then
         cat "$OUT/$name.txt"
         fail "wrk $name: errors or non-2xx answers"
     fi
-    echo "$(($(cpu_ticks) - before)) $(getconf CLK_TCK)" >"$OUT/$name.cpu"
+    echo "$before $(sched_now) $(getconf CLK_TCK)" >"$OUT/$name.sched"
 }
 
 declare -A PATHS=([health]=/health [act]=/v1/act [episode-act]=/v1/episodes)
-declare -A ARGS=([health]="" [act]="-s $OUT/act.lua" [episode-act]="-s $OUT/episode-act.lua")
+declare -A ARGS=([health]="-s $OUT/health.lua" [act]="-s $OUT/act.lua" [episode-act]="-s $OUT/episode-act.lua")
 ENDPOINTS=(health act episode-act)
 
 echo "warm-up: 2 s each"
@@ -175,12 +221,30 @@ for e in "${ENDPOINTS[@]}"; do
     # shellcheck disable=SC2086 # ARGS holds words
     run_wrk "warmup-$e" 2 "${PATHS[$e]}" ${ARGS[$e]}
 done
-for r in $(seq 1 "$ROUNDS"); do
+# A round is quiet when the server waited for its CPU (another process had
+# it) less than 2% of each of its runs. Rounds go on until ROUNDS quiet ones,
+# or MAX_ROUNDS in all; the tables take the quiet ones (all, if too few).
+: >"$OUT/rounds"
+quiet=0
+r=0
+while ((quiet < ROUNDS && r < MAX_ROUNDS)); do
+    r=$((r + 1))
     for e in "${ENDPOINTS[@]}"; do
         # shellcheck disable=SC2086
         run_wrk "round$r-$e" "$DURATION" "${PATHS[$e]}" ${ARGS[$e]}
-        printf 'round %s %-12s %s\n' "$r" "$e" "$(grep -E '^Requests/sec' "$OUT/round$r-$e.txt")"
     done
+    verdict=quiet
+    for e in "${ENDPOINTS[@]}"; do
+        read -r _ w0 _ _ w1 _ _ <"$OUT/round$r-$e.sched"
+        (((w1 - w0) / 1000000 < DURATION * 20)) || verdict=busy
+    done
+    [[ $verdict == quiet ]] && quiet=$((quiet + 1))
+    echo "$r $verdict" >>"$OUT/rounds"
+    printf 'round %s (%s):' "$r" "$verdict"
+    for e in "${ENDPOINTS[@]}"; do
+        printf ' %s %s req/s;' "$e" "$(awk '/^Requests\/sec/ {printf "%.0f", $2}' "$OUT/round$r-$e.txt")"
+    done
+    echo
 done
 idle_after=$(rss_kib)
 stop_server
@@ -190,6 +254,7 @@ step "memory: --episode-ttl $TTL, $EPISODES episodes created and abandoned, twic
 start_server "$OUT/server-memory.log" --episode-ttl "$TTL" --max-episodes $((EPISODES * 2))
 sleep 1
 mem_idle=$(rss_kib)
+mem_live=$(live_episodes)
 # Sweeps run every TTL/10 (1 s to 30 s): wait for the TTL, one sweep and 1 s.
 sweep=$(python3 -c "import sys; t=int(sys.argv[1]); print(min(max(t / 10, 1), 30))" "$TTL")
 declare -a MEM_ROWS=()
@@ -231,16 +296,18 @@ EOF
     after_create=$(rss_kib)
     python3 -c "import sys; sys.exit(float(sys.argv[1]) >= float(sys.argv[2]))" "$made_in" "$TTL" ||
         echo "warning: making them took longer than the TTL: some had expired before the last was made"
-    echo "wave $wave: $EPISODES episodes made in $made_in s (client on CPU $CLIENT_CPU): VmRSS $(mib "$after_create") MiB"
+    live_create=$(live_episodes)
+    echo "wave $wave: $EPISODES episodes made in $made_in s (client on CPU $CLIENT_CPU): VmRSS $(mib "$after_create") MiB, live episodes $live_create"
     first_id=$(cat "$OUT/wave$wave-first-id")
     wait_s=$(python3 -c "import sys; print(float(sys.argv[1]) + float(sys.argv[2]) + 1)" "$TTL" "$sweep")
     sleep "$wait_s"
     after_sweep=$(rss_kib)
+    live_sweep=$(live_episodes)
     code=$(curl -s -o /dev/null -w '%{http_code}' "$URL/v1/episodes/$first_id")
-    echo "wave $wave: after ${wait_s} s (TTL $TTL s + a sweep): VmRSS $(mib "$after_sweep") MiB; its first episode answers $code"
+    echo "wave $wave: after ${wait_s} s (TTL $TTL s + a sweep): VmRSS $(mib "$after_sweep") MiB, live episodes $live_sweep; its first episode answers $code"
     [[ $code == 404 ]] || fail "an abandoned episode is still there after its TTL (GET answered $code)"
-    MEM_ROWS+=("| wave $wave: right after $EPISODES episodes created | $(mib "$after_create") |")
-    MEM_ROWS+=("| wave $wave: after the TTL and a sweep (all expired: GET answers 404) | $(mib "$after_sweep") |")
+    MEM_ROWS+=("| wave $wave: right after $EPISODES episodes created | $(mib "$after_create") | $live_create |")
+    MEM_ROWS+=("| wave $wave: after the TTL and a sweep (the first one made answers 404) | $(mib "$after_sweep") | $live_sweep |")
 done
 mem_hwm=$(hwm_kib)
 stop_server
@@ -251,42 +318,85 @@ python3 - "$OUT" "$ROUNDS" "$DURATION" "$CONNS" <<'EOF' >"$OUT/throughput.md"
 import re, statistics, sys
 out, rounds, duration, conns = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 unit = {"us": 1e-3, "ms": 1.0, "s": 1e3}
+def raw_latencies(path):
+    """wrk 4 corrects its histogram for coordinated omission before done()
+    sees it: every latency n >= 2e (e = duration / (requests / connections),
+    in integer µs) also adds one sample at n - e, n - 2e, ... > e. This
+    undoes it, from the top down, and checks that one sample per request is
+    left."""
+    lines = open(path).read().split("\n")
+    duration, requests, conns = map(int, lines[0].split())
+    hist = {int(v): int(c) for v, c in (l.split() for l in lines[1:] if l)}
+    e = duration // (requests // conns)
+    top = max(hist)
+    raw = {}
+    for v in sorted(hist, reverse=True):
+        c = hist[v]
+        if v > e:
+            c -= sum(raw.get(m, 0) for m in range(v + e, top + 1, e))
+        raw[v] = c
+    if sum(raw.values()) != requests or min(raw.values()) < 0:
+        sys.exit(f"{path}: cannot undo wrk's correction ({sum(raw.values())} samples for {requests} requests)")
+    def pct(p):
+        rank, seen = p / 100 * requests, 0
+        for v in sorted(raw):
+            seen += raw[v]
+            if seen >= rank:
+                return v / 1000
+    return pct
 def parse(path):
     text = open(path).read()
     rps = float(re.search(r"Requests/sec:\s+([\d.]+)", text).group(1))
-    lat = {}
-    for q in ("50", "99"):
-        m = re.search(rf"^\s+{q}%\s+([\d.]+)(us|ms|s)\s*$", text, re.M)
-        lat[q] = float(m.group(1)) * unit[m.group(2)]
+    m = re.search(r"^\s+99%\s+([\d.]+)(us|ms|s)\s*$", text, re.M)
+    wrk99 = float(m.group(1)) * unit[m.group(2)]
+    pct = raw_latencies(path[:-4] + ".hist")
     done = int(re.search(r"(\d+) requests in", text).group(1))
-    ticks, hz = map(int, open(path[:-4] + ".cpu").read().split())
-    return rps, lat["50"], lat["99"], ticks / hz / done * 1e6
+    c0, w0, s0, c1, w1, s1, hz = map(int, open(path[:-4] + ".sched").read().split())
+    return (rps, pct(50), pct(90), pct(99), wrk99, (c1 - c0) / hz / done * 1e6,
+            (w1 - w0) / 1e6, (s1 - s0) / hz * 1e3)
 names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
 med = {}
-print(f"Median of {rounds} rounds of {duration} s, {conns} connections, wrk -t1 on one CPU, server --workers 1 on the other.\n")
-print("| endpoint | req/s | p50 (ms) | p99 (ms) | server CPU per request (µs) | req/s of each round |")
-print("|---|---:|---:|---:|---:|---|")
+verdicts = [l.split() for l in open(f"{out}/rounds").read().splitlines()]
+chosen = [int(r) for r, v in verdicts if v == "quiet"][:rounds]
+busy = sum(v == "busy" for _, v in verdicts)
+if len(chosen) < rounds:
+    chosen = [int(r) for r, _ in verdicts]
+    taken = f"all {len(chosen)} rounds (too few quiet ones: other work had the server's CPU)"
+else:
+    taken = f"{len(chosen)} quiet rounds" + (f" ({busy} busy ones left out)" if busy else "")
+print(f"Median of {taken}, {duration} s per endpoint and round, {conns} connections, "
+      f"wrk -t1 on one CPU, the server (--workers 1) on the other.\n")
+print("| endpoint | req/s | p50 (ms) | p90 (ms) | p99 (ms) | wrk's p99 (ms) | server CPU per request (µs) "
+      "| server waiting for its CPU (ms) | steal (ms) | req/s of each round |")
+print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
 for e, name in names.items():
-    runs = [parse(f"{out}/round{r}-{e}.txt") for r in range(1, rounds + 1)]
-    rps, p50, p99, cpu = (statistics.median(x[i] for x in runs) for i in range(4))
-    med[e] = (rps, p50, p99, cpu)
+    runs = [parse(f"{out}/round{r}-{e}.txt") for r in chosen]
+    rps, p50, p90, p99, wrk99, cpu, wait, steal = (statistics.median(x[i] for x in runs) for i in range(8))
+    med[e] = (rps, p50, p99, cpu, wrk99)
     each = ", ".join(f"{x[0]:,.0f}" for x in runs)
-    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p99:.2f} | {cpu:.1f} | {each} |")
-ratio = med["episode-act"][0] / med["health"][0]
+    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p90:.2f} | {p99:.2f} | {wrk99:.2f} | {cpu:.1f} | {wait:.0f} | {steal:.0f} | {each} |")
+print(f"\np50, p90, p99: the latencies of the requests made. wrk's p99 is corrected for coordinated omission "
+      f"(a stall counts as if requests had kept coming at the measured rate), so a few stalls of the machine "
+      f"lift it far above what the requests saw. Waiting and steal: time the server was runnable but "
+      f"another process had its CPU, and time the hypervisor took from the two CPUs, per run.")
+# The ratio of each round (same moment, same machine), then their median.
+ratio = statistics.median(parse(f"{out}/round{r}-episode-act.txt")[0] / parse(f"{out}/round{r}-health.txt")[0]
+                          for r in chosen)
 ok = ratio >= 0.70 and med["episode-act"][2] < 5.0
 print(f"\nEpisode act / health: {ratio:.0%} of the throughput (target >= 70%), "
-      f"p99 {med['episode-act'][2]:.2f} ms (target < 5 ms): {'target met' if ok else 'TARGET MISSED'}.")
+      f"p99 {med['episode-act'][2]:.2f} ms (wrk's: {med['episode-act'][4]:.2f} ms; target < 5 ms): "
+      f"{'target met' if ok else 'TARGET MISSED'}.")
 open(f"{out}/target", "w").write("met" if ok else "missed")
 EOF
 {
     echo
     echo "Memory (VmRSS of the server, --episode-ttl $TTL, --workers 1):"
     echo
-    echo "| when | VmRSS (MiB) |"
-    echo "|---|---:|"
-    echo "| idle, just started | $(mib "$mem_idle") |"
+    echo "| when | VmRSS (MiB) | live episodes (/metrics) |"
+    echo "|---|---:|---:|"
+    echo "| idle, just started | $(mib "$mem_idle") | $mem_live |"
     printf '%s\n' "${MEM_ROWS[@]}"
-    echo "| peak (VmHWM) | $(mib "$mem_hwm") |"
+    echo "| peak (VmHWM) | $(mib "$mem_hwm") | |"
     echo
     echo "(The throughput server, after its runs on 1024 episodes: $(mib "$idle_after") MiB.)"
 } >"$OUT/memory.md"
