@@ -6,7 +6,14 @@ cd "$(dirname "$0")/.."
 root=$(pwd)
 export PATH="$root/target/release:$PATH"
 work=$(mktemp -d)
-trap 'kill "${server:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
+server=
+# Stop the server if a step failed while it ran (never `kill 0`: that would
+# signal this whole process group, CI included).
+cleanup() {
+  if [ -n "$server" ]; then kill "$server" 2>/dev/null || true; fi
+  rm -rf "$work"
+}
+trap cleanup EXIT
 
 # The fenced block after marker $1 in README.md.
 block() {
