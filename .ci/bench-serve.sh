@@ -173,12 +173,20 @@ for _ in range(n):
     ids.append(json.loads(answer)["episode_id"])
 with open(out, "w") as f:
     f.write("local ids = {\n" + "".join(f'  "{i}",\n' for i in ids) + "}\n")
+    # Every request is formatted once, up front: formatting one per call
+    # costs wrk more than the server's answer and would measure the client.
     f.write(f"""local body = '{body}'
 local headers = {{["Content-Type"] = "application/json"}}
+local requests = {{}}
 local i = 0
+init = function()
+  for k, id in ipairs(ids) do
+    requests[k] = wrk.format("POST", "/v1/episodes/" .. id .. "/act", headers, body)
+  end
+end
 request = function()
-  i = i % #ids + 1
-  return wrk.format("POST", "/v1/episodes/" .. ids[i] .. "/act", headers, body)
+  i = i % #requests + 1
+  return requests[i]
 end
 """)
 print(f"{len(ids)} episodes made")

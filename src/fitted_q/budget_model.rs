@@ -64,6 +64,27 @@ impl BudgetModel {
         }
     }
 
+    /// Predicts grid budgets `j` and `j + 1` for one state into `out`
+    /// (`2 x m`): the same values as [`BudgetModel::predict_grid`] there, at
+    /// a fraction of the work (the serving path reads two budgets).
+    ///
+    /// # Panics
+    /// If `j + 1` is not a grid index or `out` is not `2 * m` long.
+    pub fn predict_pair(&self, state: &[f64], grid: &[f64], j: usize, out: &mut [f64]) {
+        assert!(j + 1 < self.k && out.len() == 2 * self.m, "grid pair out of range");
+        match self.mode {
+            BudgetMode::Axis => self.forest.predict_row_range(state, j * self.m, out),
+            BudgetMode::Feature => {
+                let mut x = Vec::with_capacity(2 * (self.state_dim + 1));
+                for &b in &grid[j..j + 2] {
+                    x.extend_from_slice(state);
+                    x.push(b);
+                }
+                self.forest.predict_into(&x, out);
+            }
+        }
+    }
+
     /// Grid size.
     pub fn k(&self) -> usize {
         self.k

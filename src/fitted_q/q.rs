@@ -46,6 +46,13 @@ impl QFunctions {
     pub fn predict(&self, states: &[f64], state_dim: usize, grid: &[f64], out: &mut Vec<f64>, s: &mut QScratch) {
         let (n, k, a_n) = (states.len() / state_dim, grid.len(), self.per_action.len());
         out.resize(n * a_n * k * 2, 0.0);
+        if n == 1 {
+            // One state (serving): each action's block is contiguous.
+            for (model, dst) in self.per_action.iter().zip(out.chunks_exact_mut(k * 2)) {
+                model.predict_grid(states, grid, dst, &mut s.aug);
+            }
+            return;
+        }
         s.one.resize(n * k * 2, 0.0);
         for (a, model) in self.per_action.iter().enumerate() {
             model.predict_grid(states, grid, &mut s.one, &mut s.aug);

@@ -4,7 +4,7 @@ use super::*;
 use crate::dataset::{Batch, Transition};
 use crate::params::{BudgetMode, TrainParams};
 use crate::policy::{BudgetedPolicy, Mode};
-use crate::regressor::{ForestParams, RegressorKind};
+use crate::regressor::{ForestParams, RegressorKind, Rows};
 use crate::rng::Rng;
 
 pub(crate) fn one_hot(i: usize, d: usize) -> Vec<f64> {
@@ -214,4 +214,34 @@ fn cross_fitting_solves_the_toy_problems_too() {
     let checked = params.check().expect("valid");
     let err = train(&fig1_batch(), 2, &checked, &mut ()).expect_err("one row per action");
     assert!(matches!(err, TrainError::CrossFitFold { .. }), "{err}");
+}
+
+#[test]
+fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
+    // Random states and targets; extra-trees so that leaves differ per tree.
+    let (d, k, m, n) = (2, 5, 3, 200);
+    let mut rng = Rng::new(11);
+    let states: Vec<f64> = (0..n * d).map(|_| rng.uniform()).collect();
+    let targets: Vec<f64> = (0..n * k * m).map(|_| rng.uniform()).collect();
+    let grid = [0.0, 0.1, 0.25, 0.5, 1.0];
+    let params = ForestParams {
+        kind: RegressorKind::ExtraTrees,
+        trees: 4,
+        min_leaf: 3,
+        max_depth: 0,
+        candidates: 2,
+    }
+    .check()
+    .expect("valid");
+    for mode in [BudgetMode::Axis, BudgetMode::Feature] {
+        let model = BudgetModel::fit(mode, &params, Rows::new(&states, d), &targets, &grid, m, 5);
+        let state = [0.3, 0.7];
+        let mut full = vec![0.0; k * m];
+        model.predict_grid(&state, &grid, &mut full, &mut Vec::new());
+        for j in 0..k - 1 {
+            let mut pair = vec![0.0; 2 * m];
+            model.predict_pair(&state, &grid, j, &mut pair);
+            assert_eq!(pair, full[j * m..(j + 2) * m].to_vec(), "{mode:?}, j = {j}");
+        }
+    }
 }

@@ -128,14 +128,21 @@ impl BudgetedPolicy {
         }
         let clamped = budget > self.budget_max();
         let beta = budget.min(self.budget_max());
-        let mut points = Vec::new();
-        hull_points(&q_block, &self.grid, &mut points);
-        let hull = Hull::build(&mut points);
-        let mixture = hull.solve(beta);
-        let infeasible = mixture.feasibility == Feasibility::Infeasible;
+        // SOLVE finds no feasible mixture exactly when every point of the
+        // hull, whose cheapest point is the cheapest of all, costs more than
+        // β: the fitted mode needs no hull to know it.
+        let infeasible = !q_block
+            .chunks_exact(2)
+            .any(|p| p[0].is_finite() && p[1].is_finite() && p[1] <= beta);
         let mut d = match (&self.pi_b, mode, infeasible) {
             (Some(pi_b), Mode::Fitted, false) => self.fitted_decision(pi_b, state, &q_block, beta, rng),
-            _ => self.hull_decision(&mixture, beta, mode, rng),
+            _ => {
+                let mut points = Vec::new();
+                hull_points(&q_block, &self.grid, &mut points);
+                let mixture = Hull::build(&mut points).solve(beta);
+                debug_assert_eq!(infeasible, mixture.feasibility == Feasibility::Infeasible);
+                self.hull_decision(&mixture, beta, mode, rng)
+            }
         };
         d.infeasible = infeasible;
         d.budget_clamped = clamped;
@@ -206,10 +213,10 @@ impl BudgetedPolicy {
     ) -> Decision {
         let n = self.n_actions();
         let width = PolicyTargets::width(n);
-        let mut out = vec![0.0; self.grid.len() * width];
-        pi_b.predict_grid(state, &self.grid, &mut out, &mut Vec::new());
         let (j, w) = self.bracket(beta);
-        let (lo, hi) = (&out[j * width..(j + 1) * width], &out[(j + 1) * width..(j + 2) * width]);
+        let mut out = vec![0.0; 2 * width];
+        pi_b.predict_pair(state, &self.grid, j, &mut out);
+        let (lo, hi) = out.split_at(width);
         let mix = |i: usize| ((1.0 - w) * lo[i] + w * hi[i]).max(0.0);
         let mut p: Vec<f64> = (0..n).map(mix).collect();
         let mass: Vec<f64> = (n..2 * n).map(mix).collect();

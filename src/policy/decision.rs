@@ -1,10 +1,11 @@
 //! What the policy answers (CONTRACTS §3, "decision").
 
+use serde::ser::{SerializeStruct, Serializer};
 use serde::{Deserialize, Serialize};
 
 /// One decision: the sampled action, the distribution it came from, the
 /// budget each action passes on, and the policy's own estimates.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Decision {
     /// The sampled action's index.
     pub action: usize,
@@ -30,4 +31,35 @@ pub struct Decision {
     pub budget_used: f64,
     /// `fitted`, `hull` or `greedy` (FTQ).
     pub mode: String,
+}
+
+impl Decision {
+    /// How many fields [`Decision::serialize_fields`] writes.
+    pub const FIELDS: usize = 11;
+
+    /// Writes the decision's fields, in declaration order, into a struct
+    /// being serialized. Answers that put a decision beside fields of their
+    /// own use this rather than `#[serde(flatten)]`, which goes through a
+    /// map and costs an act a good share of its serialization time.
+    pub fn serialize_fields<S: SerializeStruct>(&self, s: &mut S) -> Result<(), S::Error> {
+        s.serialize_field("action", &self.action)?;
+        s.serialize_field("action_name", &self.action_name)?;
+        s.serialize_field("probabilities", &self.probabilities)?;
+        s.serialize_field("next_budgets", &self.next_budgets)?;
+        s.serialize_field("next_budget", &self.next_budget)?;
+        s.serialize_field("expected_reward", &self.expected_reward)?;
+        s.serialize_field("expected_cost", &self.expected_cost)?;
+        s.serialize_field("infeasible", &self.infeasible)?;
+        s.serialize_field("budget_clamped", &self.budget_clamped)?;
+        s.serialize_field("budget_used", &self.budget_used)?;
+        s.serialize_field("mode", &self.mode)
+    }
+}
+
+impl Serialize for Decision {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut s = serializer.serialize_struct("Decision", Self::FIELDS)?;
+        self.serialize_fields(&mut s)?;
+        s.end()
+    }
 }

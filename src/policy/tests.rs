@@ -96,3 +96,20 @@ fn policies_are_send_and_sync() {
     check::<BudgetedPolicy>();
     check::<Decision>();
 }
+
+#[test]
+fn a_decision_serializes_every_field_once_in_order() {
+    let p = policy_of(&fig1_batch(), exact(1.0));
+    let d = p
+        .act(&one_hot(0, 1), 0.5, Mode::Fitted, &mut Rng::new(3))
+        .expect("acts");
+    let json = serde_json::to_string(&d).expect("serializes");
+    // Deserialize wants every field: one left out of serialize_fields fails here.
+    let back: Decision = serde_json::from_str(&json).expect("reads back");
+    assert_eq!(back, d);
+    let value: serde_json::Value = serde_json::from_str(&json).expect("json");
+    let keys: Vec<&str> = value.as_object().expect("object").keys().map(String::as_str).collect();
+    assert_eq!(keys.len(), Decision::FIELDS);
+    assert!(json.starts_with("{\"action\":"), "{json}");
+    assert!(json.ends_with("\"mode\":\"fitted\"}"), "{json}");
+}

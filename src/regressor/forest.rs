@@ -101,6 +101,46 @@ impl Forest {
         out.iter_mut().for_each(|o| *o *= inv);
     }
 
+    /// Predicts outputs `offset..offset + out.len()` of one row into `out`:
+    /// what [`Forest::predict_row`] gives there, without the other outputs.
+    ///
+    /// # Panics
+    /// If the range runs past the outputs.
+    pub fn predict_row_range(&self, x: &[f64], offset: usize, out: &mut [f64]) {
+        assert!(offset + out.len() <= self.n_outputs, "outputs out of range");
+        out.iter_mut().for_each(|o| *o = 0.0);
+        // The trees are walked together, a level at a time, so that the
+        // memory reads of different trees overlap instead of waiting on each
+        // other (one row alone is latency-bound); the leaves are then added
+        // in tree order, which keeps the sums bit-identical to
+        // `predict_chunk`'s.
+        const LANES: usize = 16;
+        let mut at = [Ok(0usize); LANES];
+        for trees in self.trees.chunks(LANES) {
+            let at = &mut at[..trees.len()];
+            at.iter_mut().for_each(|a| *a = Ok(0));
+            let mut walking = true;
+            while walking {
+                walking = false;
+                for (t, a) in trees.iter().zip(at.iter_mut()) {
+                    if let Ok(i) = *a {
+                        *a = t.step(i, x);
+                        walking = true;
+                    }
+                }
+            }
+            for (t, a) in trees.iter().zip(at.iter()) {
+                let leaf = match *a {
+                    Ok(i) | Err(i) => i,
+                };
+                let v = t.values_at(leaf + offset, out.len());
+                out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+            }
+        }
+        let inv = 1.0 / self.trees.len() as f64;
+        out.iter_mut().for_each(|o| *o *= inv);
+    }
+
     fn predict_chunk(&self, x: &[f64], out: &mut [f64]) {
         let (d, m) = (self.n_features, self.n_outputs);
         out.iter_mut().for_each(|o| *o = 0.0);
@@ -141,6 +181,10 @@ impl Regressor for Forest {
     fn predict_into(&self, x: &[f64], out: &mut [f64]) {
         let (d, m) = (self.n_features, self.n_outputs);
         debug_assert_eq!(x.len() / d * m, out.len());
+        if x.len() == d {
+            self.predict_row_range(x, 0, out);
+            return;
+        }
         if x.len() / d <= PREDICT_CHUNK {
             self.predict_chunk(x, out);
             return;

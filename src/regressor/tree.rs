@@ -142,20 +142,48 @@ impl Tree {
     /// Adds this tree's outputs for row `x` to `out` (`out.len() == n_outputs`).
     #[inline]
     pub fn add_into(&self, x: &[f64], out: &mut [f64]) {
+        self.add_range_into(x, 0, out);
+    }
+
+    /// Adds outputs `offset..offset + out.len()` of this tree for row `x` to
+    /// `out` (the range must lie within the outputs).
+    #[inline]
+    pub fn add_range_into(&self, x: &[f64], offset: usize, out: &mut [f64]) {
+        let v = self.values_at(self.leaf_of(x) + offset, out.len());
+        out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+    }
+
+    /// Where the outputs of the leaf holding row `x` start in `values`.
+    #[inline]
+    fn leaf_of(&self, x: &[f64]) -> usize {
         let mut i = 0usize;
         loop {
-            let node = &self.nodes[i];
-            if node.feature == LEAF {
-                let v = &self.values[node.left as usize..node.left as usize + out.len()];
-                out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
-                return;
+            match self.step(i, x) {
+                Ok(next) => i = next,
+                Err(offset) => return offset,
             }
-            i = if x[node.feature as usize] <= node.threshold {
-                node.left as usize
-            } else {
-                node.right as usize
-            };
         }
+    }
+
+    /// One step down from node `i` for row `x`: `Ok(child)`, or at a leaf
+    /// `Err(offset)`, where its outputs start in `values`.
+    #[inline]
+    pub(crate) fn step(&self, i: usize, x: &[f64]) -> Result<usize, usize> {
+        let node = &self.nodes[i];
+        if node.feature == LEAF {
+            return Err(node.left as usize);
+        }
+        Ok(if x[node.feature as usize] <= node.threshold {
+            node.left as usize
+        } else {
+            node.right as usize
+        })
+    }
+
+    /// The leaf outputs starting at `offset` (from [`Tree::step`]), `len` of them.
+    #[inline]
+    pub(crate) fn values_at(&self, offset: usize, len: usize) -> &[f32] {
+        &self.values[offset..offset + len]
     }
 
     /// Number of nodes.

@@ -6,21 +6,40 @@
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, FromRequestParts, Path, Request};
-use axum::http::StatusCode;
 use axum::http::request::Parts;
-use serde::Deserialize;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 use serde_json::error::Category;
 use serde_path_to_error::Segment;
 
 use super::domain::EpisodeId;
 use super::error::ApiError;
 
-/// A JSON request body of type `T`.
+/// A JSON request body of type `T`, or a JSON answer.
 ///
 /// Any content type is read as JSON: a `curl -d` without `-H` still works.
 #[derive(Debug, Clone)]
 pub struct Json<T>(pub T);
+
+/// Room for a decision (about 550 bytes) with margin: an act's answer is
+/// written without regrowing the buffer (axum's `Json` starts at 128 bytes).
+const ANSWER_CAPACITY: usize = 1024;
+
+impl<T: Serialize> IntoResponse for Json<T> {
+    fn into_response(self) -> Response {
+        let mut body = Vec::with_capacity(ANSWER_CAPACITY);
+        match serde_json::to_writer(&mut body, &self.0) {
+            Ok(()) => (
+                [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+                body,
+            )
+                .into_response(),
+            Err(e) => ApiError::Internal(format!("cannot write the answer: {e}")).into_response(),
+        }
+    }
+}
 
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
     type Rejection = ApiError;
@@ -44,6 +63,11 @@ fn body_error(rejection: BytesRejection) -> ApiError {
 /// Syntax first, over the whole body, then the values: so a body that is not
 /// JSON is 400 even if its start already misses a field.
 pub(crate) fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    // A good body is read once; only a bad one pays for finding out how it
+    // is bad (the checks below would accept it with the same value).
+    if let Ok(value) = serde_json::from_slice(bytes) {
+        return Ok(value);
+    }
     if let Err(e) = syntax_check(bytes) {
         // Out of range is a value error, reported with its path below.
         if !is_out_of_range(&e) {

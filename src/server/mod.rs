@@ -34,7 +34,7 @@ pub use config::{ServeArgs, ServerError, Settings, embedded_model};
 pub use domain::{Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
-pub use state::AppState;
+pub use state::{AppState, Shared};
 pub use store::{Acted, EpisodeStore, EpisodeView, StoreConfig};
 
 use std::future::{Future, IntoFuture};

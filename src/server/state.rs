@@ -1,5 +1,7 @@
-//! What every handler shares: one cloneable struct of `Arc`s.
+//! What every handler shares: one `Arc` (axum clones the state for every
+//! request).
 
+use std::ops::Deref;
 use std::sync::Arc;
 
 use axum::body::Bytes;
@@ -14,16 +16,27 @@ use crate::params::{Algorithm, BudgetMode};
 use crate::policy::{BudgetedPolicy, Mode};
 use crate::regressor::ForestParams;
 
-/// The server's shared state.
+/// The server's shared state: cloning it is one reference count.
 #[derive(Debug, Clone)]
-pub struct AppState {
-    pub(crate) policy: Arc<BudgetedPolicy>,
-    pub(crate) store: Arc<EpisodeStore>,
-    pub(crate) settings: Arc<Settings>,
+pub struct AppState(Arc<Shared>);
+
+/// What [`AppState`] points to.
+#[derive(Debug)]
+pub struct Shared {
+    pub(crate) policy: BudgetedPolicy,
+    pub(crate) store: EpisodeStore,
+    pub(crate) settings: Settings,
     pub(crate) metrics: Arc<Metrics>,
     /// The `GET /v1/model` body, rendered once.
     pub(crate) model_json: Bytes,
-    fingerprint: Arc<str>,
+    fingerprint: String,
+}
+
+impl Deref for AppState {
+    type Target = Shared;
+    fn deref(&self) -> &Shared {
+        &self.0
+    }
 }
 
 impl AppState {
@@ -49,16 +62,18 @@ impl AppState {
             mode: &settings.mode.to_string(),
         };
         let metrics = Metrics::new(&paths, model.policy.action_names(), labels)?;
-        Ok(AppState {
-            policy: Arc::new(model.policy),
-            store: Arc::new(store),
-            settings: Arc::new(settings),
+        Ok(AppState(Arc::new(Shared {
+            policy: model.policy,
+            store,
+            settings,
             metrics: Arc::new(metrics),
             model_json: Bytes::from(model_json),
-            fingerprint: fingerprint.into(),
-        })
+            fingerprint,
+        })))
     }
+}
 
+impl Shared {
     /// The served model's fingerprint (its `model_version`).
     pub fn fingerprint(&self) -> &str {
         &self.fingerprint

@@ -25,6 +25,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, TryLockError};
 use std::time::{Duration, Instant, SystemTime};
 
+use serde::ser::SerializeStruct;
 use serde::{Serialize, Serializer};
 
 use super::domain::{Budget, Entropy, EpisodeId, rfc3339};
@@ -71,15 +72,36 @@ fn as_rfc3339<S: Serializer>(t: &SystemTime, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_str(&rfc3339(*t))
 }
 
-/// One act: the budget it was decided with, its step and the decision.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One act: the budget it was decided with, its step and the decision
+/// (serialized as one flat object: `budget`, `step`, the decision's fields).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Acted {
     /// The episode's budget before this act.
     pub budget: f64,
     /// 0-based.
     pub step: u64,
-    #[serde(flatten)]
     pub decision: Decision,
+}
+
+impl Acted {
+    /// How many fields [`Acted::serialize_fields`] writes.
+    pub const FIELDS: usize = 2 + Decision::FIELDS;
+
+    /// Writes `budget`, `step` and the decision's fields into a struct being
+    /// serialized.
+    pub fn serialize_fields<S: SerializeStruct>(&self, s: &mut S) -> Result<(), S::Error> {
+        s.serialize_field("budget", &self.budget)?;
+        s.serialize_field("step", &self.step)?;
+        self.decision.serialize_fields(s)
+    }
+}
+
+impl Serialize for Acted {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut s = serializer.serialize_struct("Acted", Self::FIELDS)?;
+        self.serialize_fields(&mut s)?;
+        s.end()
+    }
 }
 
 #[derive(Debug)]
@@ -96,7 +118,7 @@ struct Episode {
     /// entry just before must not use it.
     gone: bool,
     /// The last act and its state, to answer a retry of its step.
-    last: Option<(Vec<f64>, Acted)>,
+    last: Option<(Vec<f64>, Arc<Acted>)>,
 }
 
 impl Episode {
@@ -110,26 +132,26 @@ impl Episode {
     }
 
     /// Decides the next step and moves the budget chain on.
-    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Acted, ApiError>
+    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Arc<Acted>, ApiError>
     where
         F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
     {
         let decision = decide(self.budget, self.seed, self.step)?;
-        let acted = Acted {
+        let acted = Arc::new(Acted {
             budget: self.budget,
             step: self.step,
             decision,
-        };
+        });
         self.budget = acted.decision.next_budget;
         self.step += 1;
-        self.last = Some((state.to_vec(), acted.clone()));
+        self.last = Some((state.to_vec(), Arc::clone(&acted)));
         self.touch(now);
         Ok(acted)
     }
 
     /// An act for a `step` other than the next: the last act again if it is
     /// a retry of it (same step, same state), else a conflict.
-    fn replay(&mut self, step: u64, state: &[f64], now: Instant) -> Result<Acted, ApiError> {
+    fn replay(&mut self, step: u64, state: &[f64], now: Instant) -> Result<Arc<Acted>, ApiError> {
         let next = self.step;
         let conflict = |message: String| ApiError::StepConflict {
             expected: next,
@@ -138,7 +160,7 @@ impl Episode {
         };
         match &self.last {
             Some((s, acted)) if acted.step == step && s == state => {
-                let acted = acted.clone();
+                let acted = Arc::clone(acted);
                 self.touch(now);
                 Ok(acted)
             }
@@ -256,7 +278,7 @@ impl EpisodeStore {
     /// decision, under the episode's lock. With `step`, the act must be the
     /// next step, or a retry of the last one with the same state (which
     /// returns the same act and changes nothing).
-    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, ApiError>
+    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Arc<Acted>, ApiError>
     where
         F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
     {

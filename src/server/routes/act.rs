@@ -1,7 +1,7 @@
 //! `POST /v1/act`: one decision, no episode.
 
-use axum::Json;
 use axum::extract::State;
+use serde::ser::{SerializeStruct, Serializer};
 use serde::{Deserialize, Serialize};
 
 use super::Route;
@@ -27,12 +27,21 @@ struct ActBody {
 
 /// The decision, with the budget and seed it was made with, so that it can
 /// be replayed.
-#[derive(Debug, Serialize)]
+#[derive(Debug)]
 struct ActResponse {
     budget: f64,
     seed: u64,
-    #[serde(flatten)]
     decision: Decision,
+}
+
+impl Serialize for ActResponse {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut s = serializer.serialize_struct("ActResponse", 2 + Decision::FIELDS)?;
+        s.serialize_field("budget", &self.budget)?;
+        s.serialize_field("seed", &self.seed)?;
+        self.decision.serialize_fields(&mut s)?;
+        s.end()
+    }
 }
 
 /// A stateless act draws from stream 0 of its seed: the first step of an
@@ -40,11 +49,11 @@ struct ActResponse {
 async fn act_stateless(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<ActBody>,
-) -> Result<Json<ActResponse>, ApiError> {
+) -> Result<extract::Json<ActResponse>, ApiError> {
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
     let mut rng = Rng::stream(seed, 0);
     let decision = app.policy.act(&body.state, budget, app.settings.mode, &mut rng)?;
     app.metrics.decided(&decision);
-    Ok(Json(ActResponse { budget, seed, decision }))
+    Ok(extract::Json(ActResponse { budget, seed, decision }))
 }

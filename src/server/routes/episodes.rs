@@ -1,9 +1,11 @@
 //! `/v1/episodes`: start, act on, read and end episodes.
 
-use axum::Json;
+use std::sync::Arc;
+
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
+use serde::ser::{SerializeStruct, Serializer};
 use serde::{Deserialize, Serialize};
 
 use super::Route;
@@ -39,11 +41,19 @@ struct ActBody {
     step: Option<Whole>,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug)]
 struct ActResponse {
     episode_id: EpisodeId,
-    #[serde(flatten)]
-    acted: Acted,
+    acted: Arc<Acted>,
+}
+
+impl Serialize for ActResponse {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut s = serializer.serialize_struct("ActResponse", 1 + Acted::FIELDS)?;
+        s.serialize_field("episode_id", &self.episode_id)?;
+        self.acted.serialize_fields(&mut s)?;
+        s.end()
+    }
 }
 
 /// 201 with the episode (as `GET` shows it) and its `Location`.
@@ -53,7 +63,11 @@ async fn episodes_create(
 ) -> Result<impl IntoResponse, ApiError> {
     let episode = app.store.start(body.budget, body.seed.map(|s| s.0))?;
     let location = format!("/v1/episodes/{}", episode.episode_id);
-    Ok((StatusCode::CREATED, [(header::LOCATION, location)], Json(episode)))
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        extract::Json(episode),
+    ))
 }
 
 /// The draw of step `k` comes from stream `k` of the episode's seed, so the
@@ -62,7 +76,7 @@ async fn episodes_act(
     State(app): State<AppState>,
     id: EpisodeId,
     extract::Json(body): extract::Json<ActBody>,
-) -> Result<Json<ActResponse>, ApiError> {
+) -> Result<extract::Json<ActResponse>, ApiError> {
     let policy = &app.policy;
     // A bad state is refused before it can touch the episode.
     policy.check(&body.state, 0.0)?;
@@ -75,11 +89,11 @@ async fn episodes_act(
             app.metrics.decided(&decision);
             Ok(decision)
         })?;
-    Ok(Json(ActResponse { episode_id: id, acted }))
+    Ok(extract::Json(ActResponse { episode_id: id, acted }))
 }
 
-async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<Json<EpisodeView>, ApiError> {
-    Ok(Json(app.store.get(id)?))
+async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<extract::Json<EpisodeView>, ApiError> {
+    Ok(extract::Json(app.store.get(id)?))
 }
 
 async fn episodes_delete(State(app): State<AppState>, id: EpisodeId) -> Result<StatusCode, ApiError> {

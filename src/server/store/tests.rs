@@ -107,7 +107,7 @@ fn parallel_acts_are_serialized() {
             })
         })
         .collect();
-    let mut acts: Vec<Acted> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
+    let mut acts: Vec<Arc<Acted>> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
     acts.sort_by_key(|a| a.step);
     assert_eq!(
         acts.iter().map(|a| a.step).collect::<Vec<_>>(),
