@@ -129,10 +129,9 @@ impl Forest {
                     }
                 }
             }
+            // Every walk ended at a leaf: `Err` holds where its outputs start.
             for (t, a) in trees.iter().zip(at.iter()) {
-                let leaf = match *a {
-                    Ok(i) | Err(i) => i,
-                };
+                let (Ok(leaf) | Err(leaf)) = *a;
                 let v = t.values_at(leaf + offset, out.len());
                 out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
             }

@@ -137,3 +137,30 @@ fn models_are_send_and_sync() {
     check::<Forest>();
     check::<Tree>();
 }
+
+#[test]
+fn one_row_alone_predicts_what_it_does_in_a_batch() {
+    // The one-row path walks the trees together; the batch path one tree at
+    // a time over the rows. Same leaves, same order of sums: same bits.
+    let mut rng = Rng::new(4);
+    let (n, d, m) = (300, 3, 5);
+    let x: Vec<f64> = (0..n * d).map(|_| rng.uniform()).collect();
+    let y: Vec<f64> = (0..n * m).map(|_| rng.uniform()).collect();
+    let params = ForestParams {
+        kind: RegressorKind::ExtraTrees,
+        trees: 20,
+        min_leaf: 2,
+        max_depth: 0,
+        candidates: 3,
+    }
+    .check()
+    .expect("valid");
+    let f = params.fit(Rows::new(&x, d), Rows::new(&y, m), 9);
+    let batch = predict(&f, &x);
+    for (i, row) in x.chunks_exact(d).enumerate() {
+        assert_eq!(predict(&f, row), batch[i * m..(i + 1) * m].to_vec(), "row {i}");
+        let mut part = vec![0.0; 2];
+        f.predict_row_range(row, 3, &mut part);
+        assert_eq!(part, batch[i * m + 3..i * m + 5].to_vec(), "row {i}, outputs 3..5");
+    }
+}
