@@ -172,6 +172,25 @@ fn bad_input_gives_one_line_with_the_place() {
     assert!(!model.exists(), "no model is written from bad data");
     let err = fails(&["train", "--data", "/nonexistent.csv", "--out", m]);
     assert!(err.contains("/nonexistent.csv"), "{err}");
+    // The cause is said once, not once per layer that carries it.
+    for args in [
+        &["train", "--data", "/nonexistent.csv", "--out", m][..],
+        &["inspect", "--model", "/nonexistent.bftq"],
+        &[
+            "eval",
+            "--model",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/models/paper-5x5.bftq"),
+            "--world",
+            "/nonexistent.json",
+            "--budgets",
+            "0.1",
+        ],
+        &["serve", "--addr", "192.0.2.1:9"],
+    ] {
+        let err = fails(args);
+        let cause = err.rsplit(": ").next().unwrap().trim_end();
+        assert_eq!(err.matches(cause).count(), 1, "{args:?}: {err}");
+    }
     let good = write(dir.path(), "good.csv", FIG1);
     let err = fails(&["train", "--data", good.to_str().unwrap(), "--out", m, "--gamma", "2"]);
     assert!(err.contains("gamma"), "{err}");
