@@ -29,10 +29,17 @@
 # must answer 404 by then), and the same for a second wave: the TTL bounds
 # memory if the second wave ends where the first did.
 #
+# ROUTES=1 adds three requests to every round, to break down what an act
+# costs beyond /health: GET /v1/model (a larger answer), POST /health with the
+# act's body (a POST with a body and a JSON answer: 405), GET
+# /v1/episodes/{id} (the id in the path, the store, a JSON answer); the
+# report then gives each one's server CPU per request beyond /health's, the
+# median of the rounds' differences.
+#
 # Results: target/bench-serve/results.md (and the raw wrk output beside it).
 # Exit status: 0 when measured (the target is reported, not enforced; set
 # STRICT=1 to exit 1 when it is missed). Knobs: ROUNDS MAX_ROUNDS DURATION CONNS
-# SERVER_CPU CLIENT_CPU NICE EPISODES TTL BFTQ_BIN.
+# SERVER_CPU CLIENT_CPU NICE EPISODES TTL BFTQ_BIN ROUTES.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -192,6 +199,13 @@ end
 print(f"{len(ids)} episodes made")
 EOF
 cat "$OUT/done.lua" >>"$OUT/episode-act.lua"
+cat - "$OUT/done.lua" >"$OUT/post-health.lua" <<EOF
+wrk.method = "POST"
+wrk.body = '$BODY_EPISODE_ACT'
+wrk.headers["Content-Type"] = "application/json"
+EOF
+EPISODE_ID=$(awk -F'"' '/^  "/ {print $2; exit}' "$OUT/episode-act.lua")
+[[ -n $EPISODE_ID ]] || fail "no episode id in $OUT/episode-act.lua"
 
 # $1 name, $2 duration, then wrk's arguments after the URL's path. Beside
 # wrk's output, $OUT/$name.sched gets what the machine did to the run:
@@ -208,21 +222,29 @@ sched_now() {
     echo "$cpu $wait $steal"
 }
 run_wrk() {
-    local name=$1 duration=$2 path=$3 before
+    local name=$1 duration=$2 path=$3 before allowed='Non-2xx|'
     shift 3
+    # POST /health is measured for its 405.
+    [[ $name == *post-health ]] && allowed=''
+
     before=$(sched_now)
     WRK_HIST=$OUT/$name.hist WRK_CONNS=$CONNS nice -n "$NICE" taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
         fail "wrk $name: $(cat "$OUT/$name.txt")"
-    if grep -qE 'Non-2xx|Socket errors' "$OUT/$name.txt"; then
+    if grep -qE "${allowed}Socket errors" "$OUT/$name.txt"; then
         cat "$OUT/$name.txt"
         fail "wrk $name: errors or non-2xx answers"
     fi
     echo "$before $(sched_now) $(getconf CLK_TCK)" >"$OUT/$name.sched"
 }
 
-declare -A PATHS=([health]=/health [act]=/v1/act [episode-act]=/v1/episodes)
-declare -A ARGS=([health]="-s $OUT/health.lua" [act]="-s $OUT/act.lua" [episode-act]="-s $OUT/episode-act.lua")
+declare -A PATHS=([health]=/health [act]=/v1/act [episode-act]=/v1/episodes
+    [model]=/v1/model [post-health]=/health [get-episode]=/v1/episodes/$EPISODE_ID)
+declare -A ARGS=([health]="-s $OUT/health.lua" [act]="-s $OUT/act.lua" [episode-act]="-s $OUT/episode-act.lua"
+    [model]="-s $OUT/health.lua" [post-health]="-s $OUT/post-health.lua" [get-episode]="-s $OUT/health.lua")
 ENDPOINTS=(health act episode-act)
+if [[ -n ${ROUTES:-} ]]; then
+    ENDPOINTS+=(model post-health get-episode)
+fi
 
 echo "warm-up: 2 s each"
 for e in "${ENDPOINTS[@]}"; do
@@ -362,7 +384,14 @@ def parse(path):
     c0, w0, s0, c1, w1, s1, hz = map(int, open(path[:-4] + ".sched").read().split())
     return (rps, pct(50), pct(90), pct(99), wrk99, (c1 - c0) / hz / done * 1e6,
             (w1 - w0) / 1e6, (s1 - s0) / hz * 1e3)
+import os
 names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
+extra = {"model": ("GET /v1/model", "a larger answer"),
+         "post-health": ("POST /health with the act's body (405)", "a POST with a body, a JSON answer"),
+         "get-episode": ("GET /v1/episodes/{id}", "the id in the path, the episode store, a JSON answer")}
+routes = os.path.exists(f"{out}/round1-model.txt")
+if routes:
+    names.update({e: name for e, (name, _) in extra.items()})
 med = {}
 verdicts = [l.split() for l in open(f"{out}/rounds").read().splitlines()]
 chosen = [int(r) for r, v in verdicts if v == "quiet"][:rounds]
@@ -387,6 +416,15 @@ print(f"\np50, p90, p99: the latencies of the requests made. wrk's p99 is correc
       f"(a stall counts as if requests had kept coming at the measured rate), so a few stalls of the machine "
       f"lift it far above what the requests saw. Waiting and steal: time the server was runnable but "
       f"another process had its CPU, and time the hypervisor took from the two CPUs, per run.")
+if routes:
+    print("\nWhat each request costs the server beyond GET /health: the median of the rounds' differences "
+          "of server CPU per request, and their range.\n")
+    print("| request | what it adds to GET /health | server CPU beyond /health (µs) | range (µs) |")
+    print("|---|---|---:|---|")
+    for e, what in [*((e, w) for e, (_, w) in extra.items()),
+                    ("act", "a POST, the policy, the decision's answer"), ("episode-act", "all of the above")]:
+        d = [parse(f"{out}/round{r}-{e}.txt")[5] - parse(f"{out}/round{r}-health.txt")[5] for r in chosen]
+        print(f"| {names[e]} | {what} | {statistics.median(d):+.1f} | {min(d):+.1f} to {max(d):+.1f} |")
 # The ratio of each round (same moment, same machine), then their median.
 ratio = statistics.median(parse(f"{out}/round{r}-episode-act.txt")[0] / parse(f"{out}/round{r}-health.txt")[0]
                           for r in chosen)
