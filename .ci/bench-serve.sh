@@ -226,7 +226,6 @@ run_wrk() {
     shift 3
     # POST /health is measured for its 405.
     [[ $name == *post-health ]] && allowed=''
-
     before=$(sched_now)
     WRK_HIST=$OUT/$name.hist WRK_CONNS=$CONNS nice -n "$NICE" taskset -c "$CLIENT_CPU" wrk -t1 -c"$CONNS" -d"${duration}s" --latency "$@" "$URL$path" >"$OUT/$name.txt" 2>&1 ||
         fail "wrk $name: $(cat "$OUT/$name.txt")"
@@ -344,7 +343,7 @@ stop_server
 
 # --- report ------------------------------------------------------------------------
 step "results"
-python3 - "$OUT" "$ROUNDS" "$DURATION" "$CONNS" <<'EOF' >"$OUT/throughput.md"
+python3 - "$OUT" "$ROUNDS" "$DURATION" "$CONNS" "${ROUTES:-}" <<'EOF' >"$OUT/throughput.md"
 import re, statistics, sys
 out, rounds, duration, conns = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 unit = {"us": 1e-3, "ms": 1.0, "s": 1e3}
@@ -384,12 +383,11 @@ def parse(path):
     c0, w0, s0, c1, w1, s1, hz = map(int, open(path[:-4] + ".sched").read().split())
     return (rps, pct(50), pct(90), pct(99), wrk99, (c1 - c0) / hz / done * 1e6,
             (w1 - w0) / 1e6, (s1 - s0) / hz * 1e3)
-import os
 names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
 extra = {"model": ("GET /v1/model", "a larger answer"),
          "post-health": ("POST /health with the act's body (405)", "a POST with a body, a JSON answer"),
          "get-episode": ("GET /v1/episodes/{id}", "the id in the path, the episode store, a JSON answer")}
-routes = os.path.exists(f"{out}/round1-model.txt")
+routes = bool(sys.argv[5])
 if routes:
     names.update({e: name for e, (name, _) in extra.items()})
 med = {}
