@@ -1,8 +1,8 @@
 //! `cargo bench --bench act`: one decision of the default model
 //! (`models/paper-5x5.bftq`), what the server does per act, at 4,096 states
 //! spread over the 5x5 world and budgets in [0, 0.5]: the whole `act` in
-//! both execution modes, and its parts (the Q-functions' prediction of one
-//! state at every grid budget).
+//! both execution modes, and its largest part (the Q-functions' prediction
+//! of one state at every action and grid budget).
 //!
 //! Figures are ns per call, medians of `BFTQ_BENCH_RUNS` runs (default 7)
 //! of 20 passes over the states each: the machine is shared and noisy.

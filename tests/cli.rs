@@ -170,12 +170,16 @@ fn bad_input_gives_one_line_with_the_place() {
     let err = fails(&["train", "--data", bad.to_str().unwrap(), "--out", m]);
     assert!(err.contains("line 3") && err.contains("column 2"), "{err}");
     assert!(!model.exists(), "no model is written from bad data");
+    // The cause is said once, not once per layer that carries it.
+    let said_once = |err: &str| {
+        let cause = err.rsplit(": ").next().unwrap().trim_end();
+        assert_eq!(err.matches(cause).count(), 1, "{err}");
+    };
     let err = fails(&["train", "--data", "/nonexistent.csv", "--out", m]);
     assert!(err.contains("/nonexistent.csv"), "{err}");
-    // The cause is said once, not once per layer that carries it.
+    said_once(&err);
     for args in [
-        &["train", "--data", "/nonexistent.csv", "--out", m][..],
-        &["inspect", "--model", "/nonexistent.bftq"],
+        &["inspect", "--model", "/nonexistent.bftq"][..],
         &[
             "eval",
             "--model",
@@ -187,9 +191,7 @@ fn bad_input_gives_one_line_with_the_place() {
         ],
         &["serve", "--addr", "192.0.2.1:9"],
     ] {
-        let err = fails(args);
-        let cause = err.rsplit(": ").next().unwrap().trim_end();
-        assert_eq!(err.matches(cause).count(), 1, "{args:?}: {err}");
+        said_once(&fails(args));
     }
     let good = write(dir.path(), "good.csv", FIG1);
     let err = fails(&["train", "--data", good.to_str().unwrap(), "--out", m, "--gamma", "2"]);
