@@ -283,6 +283,55 @@ fn paper_world_frontier_is_non_decreasing_and_concave() {
     assert!((values[2].0 - dual).abs() < 1e-5, "LP {} vs dual {dual}", values[2].0);
     // The largest budgets are not binding: their solve is reused.
     assert!(report.points[6].reused, "{:?}", report.points[6]);
+    // BFTQ's exact recursion plays one of the LP's policies: never above it.
+    for p in &report.points {
+        assert!(p.budgeted_reward <= p.lp_reward + 1e-6, "{p:?}");
+        assert!(p.budgeted_cost <= p.budget + 1e-9, "{p:?}");
+    }
+}
+
+/// BFTQ's recursion with exact transitions (one budget passed on with each
+/// action, whatever the next state turns out to be, and spent by SOLVE)
+/// against the constrained optimum on the same lattice of the paper's
+/// world. Measured at spacing 1/3 (`cargo run --release --example bmdp --
+/// --spacing 0.3333333`): 0.189 / 0.374 / 0.633 / 0.741 at β = 0.05 / 0.1 /
+/// 0.2 / 0.3 against 0.264 / 0.439 / 0.677 / 0.742. It gives up most where
+/// the budget is small, and nothing once the budget reaches the world's own
+/// limit (about 0.26). A price floor (never buy reward at less than 2.5
+/// per unit of cost past the start) takes back most of it at β = 0.1.
+#[test]
+fn paper_world_bftq_recursion_gives_up_reward_at_low_budgets() {
+    let lattice = Lattice::new(&World::paper_5x5(), 1.0 / 3.0, 5).unwrap();
+    let grid: Vec<f64> = (0..=200).map(|i| i as f64 * 0.005).collect();
+    let budgets = [0.0, 0.05, 0.1, 0.2, 0.3, 0.5];
+    let budgeted = lattice.budgeted_values(&grid, 0.0, &budgets);
+    assert_frontier_shape(&budgets, &budgeted);
+    let gaps: Vec<f64> = budgets
+        .iter()
+        .zip(&budgeted)
+        .map(|(&b, &(r, c))| {
+            assert!(c <= b + 1e-9, "β {b}: cost {c}");
+            let constrained = dual_value(&lattice, b);
+            assert!(r <= constrained + 1e-6, "β {b}: {r} above {constrained}");
+            constrained - r
+        })
+        .collect();
+    assert!(gaps[1] > 0.05 && gaps[2] > 0.05, "{gaps:?}");
+    assert!(gaps[3] > 0.02 && gaps[3] < gaps[2], "{gaps:?}");
+    assert!(gaps[4] < 0.005 && gaps[5] < 0.005, "{gaps:?}");
+    // A coarse grid of continuation budgets (BFTQ's default, 0.05 apart)
+    // loses a little more: 0.362 at β = 0.1.
+    let coarse: Vec<f64> = (0..=20).map(|i| i as f64 * 0.05).collect();
+    let at_coarse = lattice.budgeted_values(&coarse, 0.0, &[0.1])[0].0;
+    assert!(at_coarse < budgeted[2].0 - 0.005, "{at_coarse} vs {:?}", budgeted[2]);
+    // A price floor of 2.5 takes back 0.046 of the 0.066 (0.419); at 3 the
+    // states past the start spend so little that the start cannot use its
+    // budget (0.407 for cost 0.088).
+    let priced = lattice.budgeted_values(&grid, 2.5, &[0.1])[0];
+    assert!(priced.1 <= 0.1 + 1e-9, "{priced:?}");
+    assert!(priced.0 > budgeted[2].0 + 0.04, "{priced:?} vs {:?}", budgeted[2]);
+    let too_high = lattice.budgeted_values(&grid, 3.0, &[0.1])[0];
+    assert!(too_high.1 < 0.095 && too_high.0 < priced.0, "{too_high:?}");
 }
 
 #[test]

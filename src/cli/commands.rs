@@ -320,24 +320,31 @@ fn optimum_cmd(a: OptimumArgs) -> Result<()> {
         r.lp.nonzeros
     );
     say!(
-        "{:>8} {:>10} {:>10} {:>18} {:>18}",
+        "{:>8} {:>10} {:>10} {:>18} {:>18} {:>16} {:>14}",
         "budget",
         "LP reward",
         "LP cost",
         "simulated reward",
-        "simulated cost"
+        "simulated cost",
+        "budgeted reward",
+        "budgeted cost"
     );
     for p in &r.points {
         say!(
-            "{:>8.3} {:>10.4} {:>10.4} {:>10.4} ±{:<6.4} {:>10.4} ±{:<6.4}",
+            "{:>8.3} {:>10.4} {:>10.4} {:>10.4} ±{:<6.4} {:>10.4} ±{:<6.4} {:>16.4} {:>14.4}",
             p.budget,
             p.lp_reward,
             p.lp_cost,
             p.simulated.reward_mean,
             p.simulated.reward_ci95,
             p.simulated.cost_mean,
-            p.simulated.cost_ci95
+            p.simulated.cost_ci95,
+            p.budgeted_reward,
+            p.budgeted_cost
         );
     }
+    say!(
+        "budgeted: BFTQ's recursion with the lattice's exact transitions (each action passes one budget on, SOLVE spends it): BFTQ's ceiling"
+    );
     Ok(())
 }

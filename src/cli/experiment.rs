@@ -143,6 +143,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             };
             let mut plot = frontier_svg(&title, &points);
             if let Some(o) = &optimum {
+                plot.series.insert(0, budgeted_series(o));
                 plot.series.insert(0, optimum_series(o));
             }
             write(&dir.join("frontier.svg"), plot.render().as_bytes())?;
@@ -244,6 +245,25 @@ fn optimum_series(o: &OptimumReport) -> Series {
     }
 }
 
+/// BFTQ's recursion with the optimum lattice's exact transitions (its
+/// ceiling; a dynamic programme, not simulated), as (cost, reward) sorted
+/// by cost.
+fn budgeted_series(o: &OptimumReport) -> Series {
+    let mut points: Vec<(f64, f64, f64, f64, String)> = o
+        .points
+        .iter()
+        .map(|p| (p.budgeted_cost, p.budgeted_reward, 0.0, 0.0, String::new()))
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Series {
+        name: "BFTQ with the exact model (same lattice)".into(),
+        color: "#9467bd".into(),
+        points,
+        line: true,
+        markers: false,
+    }
+}
+
 fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mut dyn Write) -> std::io::Result<()> {
     let f = optimum.map(frontier);
     write!(
@@ -253,14 +273,14 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
     if f.is_some() {
         write!(
             out,
-            " optimum at β | gap at β | optimum at this cost | gap at this cost |"
+            " optimum at β | gap at β | BFTQ exact at β | gap to it | optimum at this cost | gap at this cost |"
         )?;
     }
     writeln!(out)?;
     writeln!(
         out,
         "|---|---|---|---|---|---|---|{}",
-        if f.is_some() { "---|---|---|---|" } else { "" }
+        if f.is_some() { "---|---|---|---|---|---|" } else { "" }
     )?;
     for p in points {
         let bftq = p.method == "bftq";
@@ -279,11 +299,13 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
             match same_budget {
                 Some(q) => write!(
                     out,
-                    " {:.3} | {:+.3} |",
+                    " {:.3} | {:+.3} | {:.3} | {:+.3} |",
                     q.simulated.reward_mean,
-                    q.simulated.reward_mean - p.reward_mean
+                    q.simulated.reward_mean - p.reward_mean,
+                    q.budgeted_reward,
+                    q.budgeted_reward - p.reward_mean
                 )?,
-                None => write!(out, " | |")?,
+                None => write!(out, " | | | |")?,
             }
             let at_cost = reward_at_cost(f, p.cost_mean);
             write!(out, " {at_cost:.3} | {:+.3} |", at_cost - p.reward_mean)?;

@@ -283,6 +283,18 @@ impl Lattice {
         &self.reachable
     }
 
+    /// `(reward, cost)` from the start at each of `budgets` of BFTQ's
+    /// Bellman recursion with this lattice's exact transitions: every
+    /// outcome of a move continues with the budget the move passed on,
+    /// chosen among `grid`, and SOLVE spends it (with `floor > 0`, never at
+    /// less than `floor` reward per unit of cost past the start; see
+    /// [`super::budgeted`]). Each of its policies is one of the LP's, so the
+    /// LP is at least as high; with `floor = 0` the difference is what
+    /// BFTQ's formulation gives up before any estimation error.
+    pub fn budgeted_values(&self, grid: &[f64], floor: f64, budgets: &[f64]) -> Vec<(f64, f64)> {
+        super::budgeted::budgeted_values(&self.rows, self.start_state(), self.horizon, grid, floor, budgets)
+    }
+
     /// The Lagrangian dual bound of the budgeted problem:
     /// `max over policies of E[reward - lambda cost] + lambda budget`,
     /// computed by backward dynamic programming over the time-expanded

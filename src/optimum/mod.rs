@@ -44,6 +44,7 @@
 //! sparse LDL factorisation, whose fill is set by the dense coupling of the
 //! states within the noise's reach at consecutive steps.
 
+mod budgeted;
 mod gauss;
 mod lattice;
 mod lp;
@@ -61,6 +62,14 @@ pub use policy::{LatticePolicy, OCCUPANCY_FLOOR, Simulation};
 
 use crate::env::World;
 use crate::eval::BudgetResult;
+
+/// Spacing of the continuation budgets of [`Lattice::budgeted_values`] in
+/// [`optimum`], from 0 to 1 (an expected cost of this world is a fall
+/// probability). Measured on the paper's 5x5 world at lattice spacing 0.25
+/// (`cargo run --release --example bmdp`): at β = 0.1 BFTQ's recursion
+/// gives 0.3603 with spacing 0.05 (BFTQ's default grid), 0.3689 with 0.01
+/// and 0.3690 with 0.005.
+pub const BUDGETED_GRID_STEP: f64 = 0.005;
 
 /// A budget row with at least this much slack is not binding: the solution
 /// is then optimal for every larger budget too, and is reused.
@@ -126,6 +135,14 @@ pub struct OptimumPoint {
     pub solve_seconds: f64,
     /// The solution of a smaller budget was reused: its budget row was slack.
     pub reused: bool,
+    /// BFTQ's Bellman recursion on the same lattice with its exact
+    /// transitions ([`Lattice::budgeted_values`], no price floor): what
+    /// BFTQ's policies reach with no estimation error. Its expected reward.
+    #[serde(default)]
+    pub budgeted_reward: f64,
+    /// Its expected cost.
+    #[serde(default)]
+    pub budgeted_cost: f64,
 }
 
 /// The frontier and what it was computed on.
@@ -214,10 +231,15 @@ pub fn optimum(world: &World, budgets: &[f64], params: &OptimumParams) -> Result
         }
     }
 
+    let grid: Vec<f64> = (0..=(1.0 / BUDGETED_GRID_STEP).round() as usize)
+        .map(|i| i as f64 * BUDGETED_GRID_STEP)
+        .collect();
+    let budgeted = lattice.budgeted_values(&grid, 0.0, budgets);
     let points = budgets
         .iter()
         .zip(solved)
-        .filter_map(|(&budget, solution)| {
+        .zip(budgeted)
+        .filter_map(|((&budget, solution), (budgeted_reward, budgeted_cost))| {
             let (x, solve_seconds, reused) = solution?;
             let (lp_reward, lp_cost) = model.value(&x);
             let policy = LatticePolicy::new(&lattice, &model, &x);
@@ -230,6 +252,8 @@ pub fn optimum(world: &World, budgets: &[f64], params: &OptimumParams) -> Result
                 fallback_rate: sim.fallback_rate,
                 solve_seconds,
                 reused,
+                budgeted_reward,
+                budgeted_cost,
             })
         })
         .collect();
