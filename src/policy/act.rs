@@ -115,6 +115,21 @@ impl BudgetedPolicy {
     /// Decides at `state` with `budget`, drawing the action from `rng`.
     pub fn act(&self, state: &[f64], budget: f64, mode: Mode, rng: &mut Rng) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
+        let clamped = budget > self.budget_max();
+        let beta = budget.min(self.budget_max());
+        // The fitted mode first reads π and b, and the Q-functions only of
+        // the actions it plays, at the grid budgets around their next
+        // budgets: when one of those points costs at most β by Q_c, SOLVE
+        // would find the budget feasible, and no other prediction is needed.
+        let fitted = match (&self.pi_b, mode, self.algorithm) {
+            (Some(pi_b), Mode::Fitted, Algorithm::Bftq) => Some(self.fitted_mixture(pi_b, state, beta)),
+            _ => None,
+        };
+        if let Some(m) = &fitted
+            && m.cheapest <= beta
+        {
+            return Ok(self.fitted_decision(m, beta, clamped, rng));
+        }
         let mut q_block = Vec::new();
         self.q.predict(
             state,
@@ -126,16 +141,14 @@ impl BudgetedPolicy {
         if self.algorithm == Algorithm::Ftq {
             return Ok(self.greedy_decision(&q_block, budget));
         }
-        let clamped = budget > self.budget_max();
-        let beta = budget.min(self.budget_max());
         // SOLVE finds no feasible mixture exactly when every point of the
         // hull, whose cheapest point is the cheapest of all, costs more than
         // β: the fitted mode needs no hull to know it.
         let infeasible = !q_block
             .chunks_exact(2)
             .any(|p| p[0].is_finite() && p[1].is_finite() && p[1] <= beta);
-        let mut d = match (&self.pi_b, mode, infeasible) {
-            (Some(pi_b), Mode::Fitted, false) => self.fitted_decision(pi_b, state, &q_block, beta, rng),
+        let mut d = match (fitted, infeasible) {
+            (Some(m), false) => self.fitted_decision(&m, beta, clamped, rng),
             _ => {
                 let mut points = Vec::new();
                 hull_points(&q_block, &self.grid, &mut points);
@@ -202,15 +215,8 @@ impl BudgetedPolicy {
 
     /// π and b read at the two grid budgets around `beta`, mixed linearly:
     /// a mixture of the two grid solutions, whose expected cost is the same
-    /// mix of theirs.
-    fn fitted_decision(
-        &self,
-        pi_b: &BudgetModel,
-        state: &[f64],
-        q_block: &[f64],
-        beta: f64,
-        rng: &mut Rng,
-    ) -> Decision {
+    /// mix of theirs; valued with the Q-functions of the actions it plays.
+    fn fitted_mixture(&self, pi_b: &BudgetModel, state: &[f64], beta: f64) -> FittedMixture {
         let n = self.n_actions();
         let width = PolicyTargets::width(n);
         let (j, w) = self.bracket(beta);
@@ -230,16 +236,33 @@ impl BudgetedPolicy {
             .into_iter()
             .map(|b| b.clamp(0.0, self.budget_max()))
             .collect();
-        let action = rng.categorical(&p);
-        let (mut r, mut c) = (0.0, 0.0);
-        for a in 0..n {
-            let (qr, qc) = self.q_at(q_block, a, next[a]);
-            r += p[a] * qr;
-            c += p[a] * qc;
+        let (mut reward, mut cost, mut cheapest) = (0.0, 0.0, f64::INFINITY);
+        let mut pair = [0.0; 4];
+        for a in (0..n).filter(|&a| p[a] != 0.0) {
+            // (Q_r, Q_c) of `a` at its next budget, linear between the two
+            // grid budgets around it.
+            let (j, w) = self.bracket(next[a]);
+            self.q.models()[a].predict_pair(state, &self.grid, j, &mut pair);
+            reward += p[a] * ((1.0 - w) * pair[0] + w * pair[2]);
+            cost += p[a] * ((1.0 - w) * pair[1] + w * pair[3]);
+            cheapest = cheapest.min(pair[1]).min(pair[3]);
         }
-        let mut d = self.decision(action, p, next, beta, "fitted");
-        d.expected_reward = r;
-        d.expected_cost = c;
+        FittedMixture {
+            p,
+            next,
+            reward,
+            cost,
+            cheapest,
+        }
+    }
+
+    /// Draws the action of a fitted mixture.
+    fn fitted_decision(&self, m: &FittedMixture, beta: f64, clamped: bool, rng: &mut Rng) -> Decision {
+        let action = rng.categorical(&m.p);
+        let mut d = self.decision(action, m.p.clone(), m.next.clone(), beta, "fitted");
+        d.expected_reward = m.reward;
+        d.expected_cost = m.cost;
+        d.budget_clamped = clamped;
         d
     }
 
@@ -250,17 +273,17 @@ impl BudgetedPolicy {
         let w = ((beta - self.grid[j]) / (self.grid[j + 1] - self.grid[j])).clamp(0.0, 1.0);
         (j, w)
     }
+}
 
-    /// (Q_r, Q_c) of `action` at `budget`, linear between grid budgets.
-    fn q_at(&self, q_block: &[f64], action: usize, budget: f64) -> (f64, f64) {
-        let k = self.grid.len();
-        let (j, w) = self.bracket(budget);
-        let at = |j: usize, o: usize| q_block[(action * k + j) * 2 + o];
-        (
-            (1.0 - w) * at(j, 0) + w * at(j + 1, 0),
-            (1.0 - w) * at(j, 1) + w * at(j + 1, 1),
-        )
-    }
+/// The fitted π and b at one state and budget, with the Q-functions' value
+/// of the mixture.
+struct FittedMixture {
+    p: Vec<f64>,
+    next: Vec<f64>,
+    reward: f64,
+    cost: f64,
+    /// The lowest Q_c of the grid points the Q-functions were read at.
+    cheapest: f64,
 }
 
 /// Budgets per action from probabilities and probability-weighted budgets;

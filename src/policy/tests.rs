@@ -113,3 +113,51 @@ fn a_decision_serializes_every_field_once_in_order() {
     assert!(json.starts_with("{\"action\":"), "{json}");
     assert!(json.ends_with("\"mode\":\"fitted\"}"), "{json}");
 }
+
+/// The fitted mode predicts the Q-functions of the actions it plays only,
+/// and only when their mixture's cost is within the budget decides that
+/// SOLVE would find the budget feasible. Checked against the full
+/// prediction on a model of the paper's world: the same expected reward
+/// and cost to the bit, and the infeasible flag SOLVE's full hull gives.
+#[test]
+fn fitted_decisions_value_their_mixture_as_the_full_prediction_does() {
+    let world = crate::env::World::paper_5x5();
+    let batch = crate::env::generate(&world, 3000, 4);
+    let params = TrainParams {
+        iterations: 4,
+        ..TrainParams::default()
+    };
+    let p = policy_of(&batch, params);
+    let (k, grid) = (p.grid().len(), p.grid().to_vec());
+    let mut rng = Rng::new(9);
+    let (mut checked, mut infeasible) = (0, 0);
+    for i in 0..400 {
+        let state = [(i % 20) as f64 * 0.21, (i / 20) as f64 * 0.21];
+        let budget = [0.0, 0.01, 0.05, 0.12, 0.3, 0.77][i % 6];
+        let d = p.act(&state, budget, Mode::Fitted, &mut rng).expect("acts");
+        let mut q = Vec::new();
+        p.q()
+            .predict(&state, 2, &grid, &mut q, &mut crate::fitted_q::QScratch::default());
+        let none_within = !q.chunks_exact(2).any(|x| x[1] <= budget);
+        assert_eq!(d.infeasible, none_within, "{state:?} {budget}: {d:?}");
+        if d.infeasible {
+            infeasible += 1;
+            continue;
+        }
+        assert_eq!(d.mode, "fitted");
+        let (mut r, mut c) = (0.0, 0.0);
+        for a in 0..p.n_actions() {
+            let b = d.next_budgets[a];
+            let j = grid.partition_point(|g| *g <= b).clamp(1, k - 1) - 1;
+            let w = ((b - grid[j]) / (grid[j + 1] - grid[j])).clamp(0.0, 1.0);
+            let at = |j: usize, o: usize| q[(a * k + j) * 2 + o];
+            r += d.probabilities[a] * ((1.0 - w) * at(j, 0) + w * at(j + 1, 0));
+            c += d.probabilities[a] * ((1.0 - w) * at(j, 1) + w * at(j + 1, 1));
+        }
+        assert_eq!((d.expected_reward, d.expected_cost), (r, c), "{state:?} {budget}");
+        checked += 1;
+    }
+    // `dont_move` costs exactly 0 in this world, so no budget is infeasible
+    // (the infeasible path has its own test above).
+    assert_eq!((checked, infeasible), (400, 0));
+}
