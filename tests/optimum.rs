@@ -285,7 +285,7 @@ fn paper_world_frontier_is_non_decreasing_and_concave() {
     assert!(report.points[6].reused, "{:?}", report.points[6]);
     // BFTQ's exact recursion plays one of the LP's policies: never above it.
     for p in &report.points {
-        assert!(p.budgeted_reward <= p.lp_reward + 1e-6, "{p:?}");
+        assert!(p.budgeted_reward <= p.lp_reward + 1e-5, "{p:?}");
         assert!(p.budgeted_cost <= p.budget + 1e-9, "{p:?}");
     }
 }

@@ -344,7 +344,7 @@ fn optimum_cmd(a: OptimumArgs) -> Result<()> {
         );
     }
     say!(
-        "budgeted: BFTQ's recursion with the lattice's exact transitions (each action passes one budget on, SOLVE spends it): BFTQ's ceiling"
+        "budgeted: BFTQ's recursion with the lattice's exact transitions (each action passes one budget on, SOLVE spends it), no estimation error"
     );
     Ok(())
 }

@@ -1,6 +1,7 @@
-//! BFTQ's Bellman recursion with the true transition probabilities: the
-//! ceiling of what its policies can reach on a world, set beside the
-//! constrained-MDP optimum of the LP.
+//! BFTQ's Bellman recursion with the true transition probabilities of a
+//! lattice MDP: what its policies reach at cost ≤ β with no estimation
+//! error, set beside the constrained-MDP optimum of the LP on the same
+//! lattice.
 //!
 //! A budgeted policy decides at (state, budget) and passes a budget on with
 //! the action, before the next state is known (CONTRACTS §4: "the episode's
@@ -33,8 +34,9 @@ use crate::hull::{Hull, Point};
 /// A finer or longer grid is not always better here: SOLVE spends whatever
 /// budget it is handed wherever it buys any reward, so more budgets to pass
 /// on can also mean more spent for almost nothing in nearly hopeless
-/// states, which a parent state then pays for (on the paper's world, grid
-/// 0.01 up to 1 gives 0.6290 at β = 0.2, up to 0.5 gives 0.6306). The
+/// states, which a parent state then pays for (on the paper's world at
+/// lattice spacing 0.25, grid 0.01 up to 1 gives 0.6290 at β = 0.2, up to
+/// 0.5 gives 0.6306). The
 /// floor is the remedy.
 pub(crate) fn budgeted_values(
     rows: &[[Transition; 2]],

@@ -288,9 +288,11 @@ impl Lattice {
     /// outcome of a move continues with the budget the move passed on,
     /// chosen among `grid`, and SOLVE spends it (with `floor > 0`, never at
     /// less than `floor` reward per unit of cost past the start; see
-    /// [`super::budgeted`]). Each of its policies is one of the LP's, so the
-    /// LP is at least as high; with `floor = 0` the difference is what
-    /// BFTQ's formulation gives up before any estimation error.
+    /// [`super::budgeted`]). Each of its policies is a feasible policy of
+    /// the lattice's constrained MDP, whose optimum the LP is, so the LP is
+    /// at least as high; with `floor = 0` the difference is what BFTQ's
+    /// formulation gives up with no estimation error (undiscounted, on this
+    /// lattice and this grid).
     pub fn budgeted_values(&self, grid: &[f64], floor: f64, budgets: &[f64]) -> Vec<(f64, f64)> {
         super::budgeted::budgeted_values(&self.rows, self.start_state(), self.horizon, grid, floor, budgets)
     }

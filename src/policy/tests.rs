@@ -115,8 +115,9 @@ fn a_decision_serializes_every_field_once_in_order() {
 }
 
 /// The fitted mode predicts the Q-functions of the actions it plays only,
-/// and only when their mixture's cost is within the budget decides that
-/// SOLVE would find the budget feasible. Checked against the full
+/// and decides that SOLVE would find the budget feasible when one of the
+/// grid points it read costs at most β (else it predicts every action and
+/// checks them all). Checked against the full
 /// prediction on a model of the paper's world: the same expected reward
 /// and cost to the bit, and the infeasible flag SOLVE's full hull gives.
 #[test]
