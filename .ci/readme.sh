@@ -67,4 +67,10 @@ bftq optimum --spacing 0.5 --budgets 0,0.1,0.3 --episodes 500
 bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacing 0.5 --out "$work/results" > /dev/null
 bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
 ls "$work/results/fig6" "$work/results/fig8"
+
+echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (README, Quality)"
+row=$(cargo run --quiet --release --locked --example bmdp -- --budgets 0.1 | tee /dev/stderr | grep '^| 0.1 |')
+for v in 0.4529 0.3603 0.3690 0.4426; do
+  [[ $row == *"$v"* ]] || { echo "examples/bmdp no longer gives the README's $v at β = 0.1"; exit 1; }
+done
 echo "README commands: ok"
