@@ -245,9 +245,9 @@ fn optimum_series(o: &OptimumReport) -> Series {
     }
 }
 
-/// BFTQ's recursion with the optimum lattice's exact transitions (its
-/// ceiling; a dynamic programme, not simulated), as (cost, reward) sorted
-/// by cost.
+/// BFTQ's recursion with the optimum lattice's exact transitions (no
+/// estimation error; a dynamic programme, not simulated), as (cost,
+/// reward) sorted by cost.
 fn budgeted_series(o: &OptimumReport) -> Series {
     let mut points: Vec<(f64, f64, f64, f64, String)> = o
         .points
@@ -256,7 +256,7 @@ fn budgeted_series(o: &OptimumReport) -> Series {
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     Series {
-        name: "BFTQ with the exact model (same lattice)".into(),
+        name: "BFTQ with the exact model (the LP's lattice, not simulated)".into(),
         color: "#9467bd".into(),
         points,
         line: true,
@@ -273,7 +273,7 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
     if f.is_some() {
         write!(
             out,
-            " optimum at β | gap at β | BFTQ exact at β | gap to it | optimum at this cost | gap at this cost |"
+            " optimum at β | gap at β | LP at β (lattice) | BFTQ exact at β (lattice) | optimum at this cost | gap at this cost |"
         )?;
     }
     writeln!(out)?;
@@ -299,11 +299,11 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
             match same_budget {
                 Some(q) => write!(
                     out,
-                    " {:.3} | {:+.3} | {:.3} | {:+.3} |",
+                    " {:.3} | {:+.3} | {:.3} | {:.3} |",
                     q.simulated.reward_mean,
                     q.simulated.reward_mean - p.reward_mean,
-                    q.budgeted_reward,
-                    q.budgeted_reward - p.reward_mean
+                    q.lp_reward,
+                    q.budgeted_reward
                 )?,
                 None => write!(out, " | | | |")?,
             }
