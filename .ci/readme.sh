@@ -69,7 +69,11 @@ bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
 ls "$work/results/fig6" "$work/results/fig8"
 
 echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (README, Quality)"
-row=$(cargo run --quiet --release --locked --example bmdp -- --budgets 0.1 | tee /dev/stderr | grep '^| 0.1 |')
+# The debug build that `cargo test` already made: no release build of the
+# dev-dependencies for it.
+out=$(cargo run --quiet --locked --example bmdp -- --budgets 0.1 --grids 0.05:1,0.005:1 --floors 3)
+echo "$out"
+row=$(grep '^| 0.1 |' <<<"$out")
 for v in 0.4529 0.3603 0.3690 0.4426; do
   [[ $row == *"$v"* ]] || { echo "examples/bmdp no longer gives the README's $v at β = 0.1"; exit 1; }
 done
