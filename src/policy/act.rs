@@ -121,13 +121,11 @@ impl BudgetedPolicy {
         // the actions it plays, at the grid budgets around their next
         // budgets: when one of those points costs at most β by Q_c, SOLVE
         // would find the budget feasible, and no other prediction is needed.
-        let fitted = match (&self.pi_b, mode, self.algorithm) {
+        let mut fitted = match (&self.pi_b, mode, self.algorithm) {
             (Some(pi_b), Mode::Fitted, Algorithm::Bftq) => Some(self.fitted_mixture(pi_b, state, beta)),
             _ => None,
         };
-        if let Some(m) = &fitted
-            && m.cheapest <= beta
-        {
+        if let Some(m) = fitted.take_if(|m| m.cheapest <= beta) {
             return Ok(self.fitted_decision(m, beta, clamped, rng));
         }
         let mut q_block = Vec::new();
@@ -148,7 +146,7 @@ impl BudgetedPolicy {
             .chunks_exact(2)
             .any(|p| p[0].is_finite() && p[1].is_finite() && p[1] <= beta);
         let mut d = match (fitted, infeasible) {
-            (Some(m), false) => self.fitted_decision(&m, beta, clamped, rng),
+            (Some(m), false) => self.fitted_decision(m, beta, clamped, rng),
             _ => {
                 let mut points = Vec::new();
                 hull_points(&q_block, &self.grid, &mut points);
@@ -257,9 +255,9 @@ impl BudgetedPolicy {
     }
 
     /// Draws the action of a fitted mixture.
-    fn fitted_decision(&self, m: &FittedMixture, beta: f64, clamped: bool, rng: &mut Rng) -> Decision {
+    fn fitted_decision(&self, m: FittedMixture, beta: f64, clamped: bool, rng: &mut Rng) -> Decision {
         let action = rng.categorical(&m.p);
-        let mut d = self.decision(action, m.p.clone(), m.next.clone(), beta, "fitted");
+        let mut d = self.decision(action, m.p, m.next, beta, "fitted");
         d.expected_reward = m.reward;
         d.expected_cost = m.cost;
         d.budget_clamped = clamped;
