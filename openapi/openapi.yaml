@@ -144,6 +144,7 @@ paths:
                 actions: [move_right, move_bottom, dont_move]
                 budget_grid: [0.0, 0.25, 0.5, 0.75, 1.0]
                 budget_max: 1.0
+                price_floors: [0.0]
                 algorithm: bftq
                 gamma: 0.98
                 gamma_c: 1.0
@@ -758,6 +759,15 @@ components:
           oneOf:
             - $ref: "#/components/schemas/Seed"
             - type: "null"
+        floor:
+          description: |
+            The price floor to follow: one of the model's (`price_floors` of
+            `GET /v1/model`), as the `floor` of the episode's first decision
+            named it. Without one (or null), the decision is an episode's
+            first step, which picks the floor. Any other value is a 422.
+          oneOf:
+            - type: number
+            - type: "null"
       examples:
         - state: [0.0, 0.0]
           budget: 0.3
@@ -848,8 +858,18 @@ components:
           type: number
           minimum: 0
         mode:
-          description: "`fitted` or `hull` (BFTQ, as `--mode` says), `greedy` (FTQ)."
+          description: "`fitted` or `hull` (BFTQ, as `--mode` says; an episode's first step on a model with price floors is always `hull`), `greedy` (FTQ)."
           enum: [fitted, hull, greedy]
+        floor:
+          description: |
+            Models trained with price floors only: the floor of the variant
+            that decided. Past an episode's first step, that variant never
+            buys reward at less than this much per unit of expected cost.
+            The first step picks it (the variant that earns most within the
+            budget); the episode keeps it, and a stateless caller passes it
+            back as the request's `floor`.
+          type: number
+          minimum: 0
     StatelessDecision:
       description: A decision with the budget and seed it was made with.
       type: object
@@ -924,6 +944,16 @@ components:
           description: The top of the grid; larger budgets are clamped to it.
           type: number
           minimum: 0
+        price_floors:
+          description: |
+            The price floors a decision can follow, increasing: 0 (the plain
+            BFTQ policy) first, then those the model was trained with
+            (`bftq train --floors`). `[0]` for a model without floors.
+          type: array
+          minItems: 1
+          items:
+            type: number
+            minimum: 0
         algorithm:
           enum: [bftq, ftq]
         gamma:

@@ -76,6 +76,14 @@ pub struct TrainParams {
     /// action look cheap are not the ones that value it (double Q-learning,
     /// van Hasselt 2010). The final Q-functions are fitted on all rows.
     pub cross_fit: bool,
+    /// BFTQ only: price floors, each trained as a variant of the policy
+    /// beside the plain one (floor 0). Past an episode's first step, the
+    /// variant with floor `φ` never buys reward at less than `φ` per unit of
+    /// expected cost and leaves the rest of its budget unspent; the first
+    /// step picks, for the episode, the variant whose mixture earns most
+    /// within the budget. Empty (the default): the paper's BFTQ alone.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub floors: Vec<f64>,
     pub regressor: ForestParams,
     pub seed: u64,
     /// Number of actions (default: the largest index in the batch + 1).
@@ -101,6 +109,7 @@ impl Default for TrainParams {
             tolerance: 1e-4,
             budget_mode: BudgetMode::Axis,
             cross_fit: false,
+            floors: Vec::new(),
             regressor: ForestParams::default(),
             seed: 0,
             actions: None,
@@ -108,6 +117,9 @@ impl Default for TrainParams {
         }
     }
 }
+
+/// The most price floors a model may have beside its plain policy.
+pub const MAX_FLOORS: usize = 16;
 
 /// [`TrainParams`] that passed [`TrainParams::check`], with the budget grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -168,6 +180,22 @@ impl TrainParams {
                 && a != names.len()
             {
                 return Err(ParamsError::new("action_names", "one name per action", names.join(",")));
+            }
+        }
+        if !self.floors.is_empty() {
+            let list = || self.floors.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
+            if self.algo != Algorithm::Bftq {
+                return Err(ParamsError::new("floors", "no price floor with FTQ", list()));
+            }
+            if self.floors.len() > MAX_FLOORS
+                || self.floors.iter().any(|f| !(f.is_finite() && *f > 0.0))
+                || self.floors.windows(2).any(|w| w[0] >= w[1])
+            {
+                return Err(ParamsError::new(
+                    "floors",
+                    "at most 16 finite numbers > 0, increasing",
+                    list(),
+                ));
             }
         }
         let forest = self.regressor.check()?;
@@ -238,6 +266,24 @@ mod tests {
         .expect_err("nan");
         assert_eq!(e.name, "budget_max");
         assert!(TrainParams::default().check().is_ok());
+        let floors = |floors: Vec<f64>, algo| TrainParams {
+            floors,
+            algo,
+            ..Default::default()
+        };
+        for bad in [
+            vec![0.0],
+            vec![2.0, 1.0],
+            vec![1.0, 1.0],
+            vec![f64::INFINITY],
+            vec![1.0; 17],
+        ] {
+            let e = floors(bad.clone(), Algorithm::Bftq).check().expect_err("bad floors");
+            assert_eq!(e.name, "floors", "{bad:?}");
+        }
+        let e = floors(vec![1.0], Algorithm::Ftq).check().expect_err("FTQ");
+        assert!(e.to_string().contains("FTQ"), "{e}");
+        assert!(floors(vec![0.5, 1.0, 4.0], Algorithm::Bftq).check().is_ok());
     }
 
     #[test]

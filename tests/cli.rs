@@ -128,6 +128,50 @@ fn fig3_through_train_and_act() {
     }
 }
 
+/// From s0, a1 leads to s1 or s2 (1/2 each); there a1 buys reward 1 for
+/// cost 0.1 (s1) or 0.1 for 0.1 (s2); a0 stops.
+const GAMBLE: &str = "state_0,state_1,state_2,action,reward,cost,next_state_0,next_state_1,next_state_2,done\n\
+1,0,0,0,0,0,1,0,0,1\n1,0,0,1,0,0,0,1,0,0\n1,0,0,1,0,0,0,0,1,0\n0,1,0,0,0,0,1,0,0,1\n\
+0,1,0,1,1,0.1,1,0,0,1\n0,0,1,0,0,0,1,0,0,1\n0,0,1,1,0.1,0.1,1,0,0,1\n";
+
+#[test]
+fn price_floors_through_train_act_and_inspect() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = train_exact(dir.path(), GAMBLE, "0.2", &["--floors", "2,20"]);
+    let info: Value = serde_json::from_str(&ok(&["inspect", "--model", &model])).unwrap();
+    assert_eq!(info["price_floors"], serde_json::json!([0.0, 2.0, 20.0]), "{info}");
+    // The first step picks floor 2: s2's purchase is off its hull, so the
+    // budget goes where it buys 10 per unit (hand-worked in the library's
+    // tests: 0.5 for 0.05, where the plain policy gets 0.275).
+    let d = act(&model, "1,0,0", 0.05, "fitted");
+    assert_eq!((num(&d, "floor"), d["mode"].as_str()), (2.0, Some("hull")), "{d}");
+    assert!((num(&d, "expected_reward") - 0.5).abs() < 1e-6, "{d}");
+    let follow = |state: &str, floor: &str| -> Value {
+        serde_json::from_str(&ok(&[
+            "act", "--model", &model, "--state", state, "--budget", "0.1", "--floor", floor,
+        ]))
+        .unwrap()
+    };
+    assert_eq!(follow("0,0,1", "2")["action"], 0); // floor 2: s2 stops
+    assert_eq!(follow("0,0,1", "0")["action"], 1); // the plain policy buys
+    let err = fails(&[
+        "act", "--model", &model, "--state", "0,0,1", "--budget", "0.1", "--floor", "3",
+    ]);
+    assert!(err.contains("--floor 3") && err.contains("[0.0, 2.0, 20.0]"), "{err}");
+    let data = dir.path().join("batch.csv");
+    let out = dir.path().join("bad.bftq");
+    let err = fails(&[
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--floors",
+        "2,1",
+    ]);
+    assert!(err.contains("floors"), "{err}");
+}
+
 #[test]
 fn the_same_seed_gives_the_same_model_file() {
     let dir = tempfile::tempdir().unwrap();

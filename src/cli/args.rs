@@ -103,6 +103,12 @@ pub struct TrainArgs {
     /// Cross-fitted targets (double Q): two folds value each other's choices. [default: false]
     #[arg(long)]
     pub cross_fit: Option<bool>,
+    /// BFTQ: comma-separated price floors (> 0, increasing), each trained as
+    /// a variant beside the plain policy; past an episode's first step its
+    /// variant never buys reward at less than its floor per unit of expected
+    /// cost. Training takes one run per floor more. [default: none]
+    #[arg(long, value_delimiter = ',')]
+    pub floors: Option<Vec<f64>>,
     /// tree (one CART tree) or extra-trees. [default: extra-trees]
     #[arg(long)]
     pub regressor: Option<RegressorKind>,
@@ -147,6 +153,11 @@ pub struct ActArgs {
     /// Seed of the action draw.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The price floor to follow (a model trained with --floors; the
+    /// `floor` of an earlier decision). Without it, the decision is an
+    /// episode's first step, which picks one.
+    #[arg(long)]
+    pub floor: Option<f64>,
 }
 
 /// `bftq inspect`.

@@ -74,6 +74,7 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         tolerance,
         budget_mode,
         cross_fit,
+        floors,
         seed
     );
     if let Some(v) = a.regressor {
@@ -124,13 +125,33 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
             solve,
             r.policy_fit_s
         );
+        for f in &r.floored {
+            eprintln!(
+                "  price floor {}: {} iterations{}, {:.2} s",
+                f.floor,
+                f.iterations.len(),
+                if f.converged { " (converged)" } else { "" },
+                f.total_s
+            );
+        }
     }
     Ok(())
 }
 
 fn act_cmd(a: ActArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
-    let d = model.policy.act(&a.state, a.budget, a.mode, &mut Rng::new(a.seed))?;
+    let floor = match a.floor {
+        None => None,
+        Some(f) => Some(model.policy.floor_index(f).with_context(|| {
+            format!(
+                "--floor {f}: not a price floor of this model (its floors: {:?})",
+                model.policy.floors()
+            )
+        })?),
+    };
+    let d = model
+        .policy
+        .decide(&a.state, a.budget, floor, a.mode, &mut Rng::new(a.seed))?;
     say!("{}", serde_json::to_string_pretty(&d)?);
     Ok(())
 }
@@ -144,6 +165,7 @@ fn inspect_cmd(a: InspectArgs) -> Result<()> {
         "state_dim": p.state_dim(),
         "actions": p.action_names(),
         "budget_grid": p.grid(),
+        "price_floors": p.floors(),
         "training": model.info,
     });
     say!("{}", serde_json::to_string_pretty(&info)?);

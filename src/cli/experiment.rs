@@ -45,6 +45,12 @@ pub struct ExperimentArgs {
     /// Minimum samples per leaf. [default: 5]
     #[arg(long)]
     pub min_leaf: Option<usize>,
+    /// BFTQ: comma-separated price floors, as `bftq train --floors`. [default: none]
+    #[arg(long, value_delimiter = ',')]
+    pub floors: Option<Vec<f64>>,
+    /// Cross-fitted targets for BFTQ and FTQ, as `bftq train --cross-fit`. [default: false]
+    #[arg(long)]
+    pub cross_fit: Option<bool>,
     /// World JSON for fig6; default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -78,6 +84,12 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     }
     if let Some(v) = a.min_leaf {
         cfg.train.regressor.min_leaf = v;
+    }
+    if let Some(v) = &a.floors {
+        cfg.train.floors = v.clone();
+    }
+    if let Some(v) = a.cross_fit {
+        cfg.train.cross_fit = v;
     }
     cfg.mode = a.mode;
     cfg.seed = a.seed;

@@ -57,6 +57,11 @@ impl Observer for TrainProgress {
         });
     }
 
+    fn variant(&mut self, name: &str) {
+        self.bar.set_prefix(format!("training, {name}"));
+        self.bar.set_position(0);
+    }
+
     fn stage(&mut self, name: &str) {
         self.bar.set_message(name.to_string());
     }

@@ -87,6 +87,11 @@ fn train(world: &World, cfg: &ExperimentConfig, run: usize, algo: Algorithm, lam
         lambda,
         seed: cfg.seed.wrapping_add(run as u64),
         action_names: Some(world.action_names()),
+        // Price floors are BFTQ's.
+        floors: match algo {
+            Algorithm::Bftq => cfg.train.floors.clone(),
+            Algorithm::Ftq => Vec::new(),
+        },
         ..cfg.train.clone()
     };
     Model::train(&batch, params, &mut ())

@@ -47,8 +47,12 @@ pub fn rollout(
         last_state: Vec::new(),
         steps: Vec::new(),
     };
+    // The first step picks the price-floor variant (models with floors);
+    // the episode keeps it.
+    let mut floor = None;
     for _ in 0..env.horizon() {
-        let d = policy.act(&state, budget, mode, rng)?;
+        let d = policy.decide(&state, budget, floor, mode, rng)?;
+        floor = Some(d.variant);
         let step = env.step(&state, d.action, rng);
         ep.reward += step.reward;
         ep.cost += step.cost;

@@ -5,35 +5,68 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::iterate::iterate;
-use super::{BudgetModel, ByAction, Observer, PolicyTargets, QFunctions, QScratch, Trained, fit_seed, hull_points};
+use super::{
+    BudgetModel, ByAction, FloorReport, Observer, PolicyTargets, QFunctions, QScratch, TrainReport, Trained, Variant,
+    fit_seed, hull_points,
+};
 use crate::dataset::Batch;
 use crate::hull::Hull;
 use crate::params::ValidTrainParams;
 use crate::regressor::Rows;
 
-/// Runs BFTQ on `batch`.
+/// Runs BFTQ on `batch`: the plain policy, then one variant per price floor.
 pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, obs: &mut dyn Observer) -> Trained {
+    let started = Instant::now();
+    let by_action = ByAction::new(batch, n_actions);
+    let (q, pi_b, mut report) = train_variant(batch, n_actions, &by_action, params, 0.0, obs);
+    let mut floored = Vec::new();
+    for &floor in &params.get().floors {
+        obs.variant(&format!("price floor {floor}"));
+        let (q, pi_b, r) = train_variant(batch, n_actions, &by_action, params, floor, obs);
+        report.floored.push(FloorReport {
+            floor,
+            iterations: r.iterations,
+            converged: r.converged,
+            policy_fit_s: r.policy_fit_s,
+            total_s: r.total_s,
+        });
+        floored.push(Variant { floor, q, pi_b });
+    }
+    report.total_s = started.elapsed().as_secs_f64();
+    Trained {
+        grid: params.grid().to_vec(),
+        q,
+        pi_b: Some(pi_b),
+        floored,
+        report,
+    }
+}
+
+/// Fitted-Q and the fit of π and b with SOLVE cut at `floor` at the next
+/// states (0: the paper's SOLVE).
+fn train_variant(
+    batch: &Batch,
+    n_actions: usize,
+    by_action: &ByAction,
+    params: &ValidTrainParams,
+    floor: f64,
+    obs: &mut dyn Observer,
+) -> (QFunctions, BudgetModel, TrainReport) {
     let started = Instant::now();
     let p = params.get();
     let grid = params.grid();
     let (gamma, gamma_c) = (p.gamma, p.gamma_c);
     let block = n_actions * grid.len() * 2;
-    let by_action = ByAction::new(batch, n_actions);
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
-        bellman_targets(live, select, value, block, grid, gamma, gamma_c, targets);
+        bellman_targets(live, select, value, block, grid, floor, gamma, gamma_c, targets);
     };
-    let (q, mut report) = iterate(batch, n_actions, &by_action, grid, params, obs, &bootstrap);
+    let (q, mut report) = iterate(batch, n_actions, by_action, grid, params, obs, &bootstrap);
     obs.stage("fitting π and b");
     let t = Instant::now();
-    let pi_b = fit_policy(batch, n_actions, &q, params);
+    let pi_b = fit_policy(batch, n_actions, &q, params, floor);
     report.policy_fit_s = t.elapsed().as_secs_f64();
     report.total_s = started.elapsed().as_secs_f64();
-    Trained {
-        grid: grid.to_vec(),
-        q,
-        pi_b: Some(pi_b),
-        report,
-    }
+    (q, pi_b, report)
 }
 
 /// Adds `γ V_r(s', β_j)` and `γ_c V_c(s', β_j)` to the targets of the live
@@ -41,7 +74,8 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
 /// state (one hull per next state, read at every grid budget) and valued with
 /// `q_value` at the same points: the same Q-functions for plain BFTQ, the
 /// other fold's for cross-fitted targets, whose errors are independent of
-/// the choice.
+/// the choice. With a price `floor`, the hull is cut where its slope falls
+/// below it ([`Hull::price_floor`]).
 #[allow(clippy::too_many_arguments)]
 fn bellman_targets(
     live: &[usize],
@@ -49,6 +83,7 @@ fn bellman_targets(
     q_value: &[f64],
     block: usize,
     grid: &[f64],
+    floor: f64,
     gamma: f64,
     gamma_c: f64,
     targets: &mut [f64],
@@ -63,6 +98,7 @@ fn bellman_targets(
             |(points, hull), (select, value)| {
                 hull_points(select, grid, points);
                 hull.rebuild(points);
+                hull.price_floor(floor);
                 let mut add = Vec::with_capacity(k2);
                 for &b in grid {
                     let (mut v_r, mut v_c) = (0.0, 0.0);
@@ -87,8 +123,9 @@ fn bellman_targets(
     }
 }
 
-/// SOLVE at every batch state and grid budget, then one fit of π and b.
-fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTrainParams) -> BudgetModel {
+/// SOLVE (cut at `floor`) at every batch state and grid budget, then one
+/// fit of π and b.
+fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTrainParams, floor: f64) -> BudgetModel {
     let p = params.get();
     let grid = params.grid();
     let d = batch.state_dim;
@@ -102,6 +139,7 @@ fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTra
             |(points, hull), q_block| {
                 hull_points(q_block, grid, points);
                 hull.rebuild(points);
+                hull.price_floor(floor);
                 let mut out = vec![0.0; grid.len() * width];
                 for (j, &b) in grid.iter().enumerate() {
                     let row = &mut out[j * width..(j + 1) * width];

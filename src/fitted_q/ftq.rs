@@ -49,6 +49,7 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
         grid: FTQ_GRID.to_vec(),
         q,
         pi_b: None,
+        floored: Vec::new(),
         report,
     }
 }

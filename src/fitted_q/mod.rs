@@ -18,7 +18,9 @@ mod report;
 pub use budget_model::BudgetModel;
 pub use ftq::{FTQ_GRID, greedy};
 pub use q::{QFunctions, QScratch, hull_points};
-pub use report::{IterationReport, Observer, TrainReport};
+pub use report::{FloorReport, IterationReport, Observer, TrainReport};
+
+use serde::{Deserialize, Serialize};
 
 use crate::dataset::Batch;
 use crate::params::{Algorithm, ValidTrainParams};
@@ -33,7 +35,19 @@ pub struct Trained {
     pub q: QFunctions,
     /// BFTQ only: π and b at every grid budget (see [`PolicyTargets`]).
     pub pi_b: Option<BudgetModel>,
+    /// BFTQ only: one variant per price floor of the settings, in order.
+    pub floored: Vec<Variant>,
     pub report: TrainReport,
+}
+
+/// A BFTQ policy trained with a price floor: past an episode's first step
+/// its SOLVE never buys reward at less than `floor` per unit of expected
+/// cost (its hulls are cut there, in the Bellman targets and in π and b).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Variant {
+    pub floor: f64,
+    pub q: QFunctions,
+    pub pi_b: BudgetModel,
 }
 
 /// Layout of the π/b model's outputs at each grid budget: the probability of

@@ -30,7 +30,21 @@ pub struct TrainReport {
     pub converged: bool,
     /// Seconds fitting π and b after the last iteration (BFTQ).
     pub policy_fit_s: f64,
-    /// Seconds in all.
+    /// Seconds in all (the price-floor variants included).
+    pub total_s: f64,
+    /// The runs of the price-floor variants, in order (the fields above are
+    /// the plain policy's, but for `total_s`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub floored: Vec<FloorReport>,
+}
+
+/// The run of one price-floor variant.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FloorReport {
+    pub floor: f64,
+    pub iterations: Vec<IterationReport>,
+    pub converged: bool,
+    pub policy_fit_s: f64,
     pub total_s: f64,
 }
 
@@ -52,6 +66,9 @@ pub trait Observer {
     fn iteration(&mut self, _report: &IterationReport) {}
     /// A named stage begins (e.g. fitting the policies).
     fn stage(&mut self, _name: &str) {}
+    /// The training of another variant of the policy begins (a price
+    /// floor); its iterations follow, counted from 1.
+    fn variant(&mut self, _name: &str) {}
 }
 
 /// An observer that ignores everything.

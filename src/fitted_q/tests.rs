@@ -86,6 +86,7 @@ pub(crate) fn policy_of(batch: &Batch, params: TrainParams) -> BudgetedPolicy {
         t.q,
         t.pi_b,
     )
+    .with_floors(t.floored)
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -141,6 +142,87 @@ fn fig3_passes_the_right_budget_down() {
     }
 }
 
+/// A gamble where BFTQ spends badly: from s0, `a1` leads to s1 or s2 with
+/// probability 1/2 each, for nothing. In s1, `a1` buys reward 1 for cost
+/// 0.1 (10 per unit of cost), in s2 reward 0.1 for cost 0.1 (1 per unit).
+/// `a0` stops, for nothing, everywhere.
+pub(crate) fn gamble_batch() -> Batch {
+    let s = |i| one_hot(i, 3);
+    let mut b = Batch::new(3, 2);
+    let rows = [
+        (0, 0, 0.0, 0.0, 0, true),
+        (0, 1, 0.0, 0.0, 1, false),
+        (0, 1, 0.0, 0.0, 2, false),
+        (1, 0, 0.0, 0.0, 0, true),
+        (1, 1, 1.0, 0.1, 0, true),
+        (2, 0, 0.0, 0.0, 0, true),
+        (2, 1, 0.1, 0.1, 0, true),
+    ];
+    for (from, a, r, c, to, done) in rows {
+        b.push(Transition {
+            state: &s(from),
+            action: a,
+            reward: r,
+            cost: c,
+            next_state: &s(to),
+            done,
+        });
+    }
+    b
+}
+
+#[test]
+fn a_price_floor_keeps_the_budget_for_the_outcome_that_pays() {
+    // β = 0.05 at s0. BFTQ passes budget m <= 0.1 on with a1 to both
+    // outcomes and spends it in both: reward (10 m + m) / 2 for cost m, so
+    // 0.275 for 0.05. With floor 2, s2's purchase (price 1) is off its hull:
+    // a1 with budget 0.1 costs (0.1 + 0) / 2 = 0.05 and earns (1 + 0) / 2 =
+    // 0.5, the constrained optimum. With floor 20 nothing is bought past
+    // s0: reward 0. The first step picks floor 2, the best within β.
+    let params = |floors: Vec<f64>| TrainParams {
+        floors,
+        ..exact_params(0.2, BudgetMode::Axis)
+    };
+    let (s0, s1, s2) = (one_hot(0, 3), one_hot(1, 3), one_hot(2, 3));
+    let plain = policy_of(&gamble_batch(), params(Vec::new()));
+    let floored = policy_of(&gamble_batch(), params(vec![2.0, 20.0]));
+    assert_eq!(floored.floors(), vec![0.0, 2.0, 20.0]);
+    for exec in [Mode::Fitted, Mode::Hull] {
+        let mut rng = Rng::new(0);
+        let d = plain.act(&s0, 0.05, exec, &mut rng).expect("acts");
+        assert!(
+            close(d.expected_reward, 0.275) && close(d.expected_cost, 0.05),
+            "{exec:?} {d:?}"
+        );
+        assert_eq!(d.floor, None);
+        let d = floored.act(&s0, 0.05, exec, &mut rng).expect("acts");
+        assert!(
+            close(d.expected_reward, 0.5) && close(d.expected_cost, 0.05),
+            "{exec:?} {d:?}"
+        );
+        assert_eq!((d.floor, d.variant, d.action), (Some(2.0), 1, 1), "{d:?}");
+        assert!(close(d.next_budget, 0.1), "{d:?}");
+        // Past the first step the variant holds: s1 buys, s2 stops and
+        // leaves its budget unspent; the plain variant would buy in both.
+        for (state, buys_with_floor) in [(&s1, true), (&s2, false)] {
+            let d = floored.decide(state, 0.1, Some(1), exec, &mut rng).expect("acts");
+            let want = if buys_with_floor { 1 } else { 0 };
+            assert!(close(d.probabilities[want], 1.0), "{exec:?} {state:?} {d:?}");
+            assert_eq!(d.floor, Some(2.0));
+            let d = floored.decide(state, 0.1, Some(0), exec, &mut rng).expect("acts");
+            assert!(close(d.probabilities[1], 1.0), "{exec:?} {state:?} {d:?}");
+            assert_eq!(d.floor, Some(0.0));
+        }
+        // Floor 20 buys nothing, and its start is worth nothing.
+        let d = floored.decide(&s1, 0.1, Some(2), exec, &mut rng).expect("acts");
+        assert!(close(d.probabilities[0], 1.0) && close(d.expected_reward, 0.0), "{d:?}");
+        // At β = 0 only stopping (or going and then stopping) is affordable:
+        // every variant is worth 0, and the tie goes to the plain policy.
+        let d = floored.act(&s0, 0.0, exec, &mut rng).expect("acts");
+        assert_eq!(d.floor, Some(0.0), "{d:?}");
+    }
+}
+
 #[test]
 fn training_is_deterministic_for_a_seed() {
     let batch = fig3_batch();
@@ -160,6 +242,16 @@ fn training_is_deterministic_for_a_seed() {
     let a = train(&batch, 2, &params, &mut ()).expect("trains");
     let b = train(&batch, 2, &params, &mut ()).expect("trains");
     assert_eq!((a.q, a.pi_b), (b.q, b.pi_b));
+    let floored = TrainParams {
+        floors: vec![1.0, 3.0],
+        ..params.get().clone()
+    }
+    .check()
+    .expect("valid");
+    let a = train(&batch, 2, &floored, &mut ()).expect("trains");
+    let b = train(&batch, 2, &floored, &mut ()).expect("trains");
+    assert_eq!(a.floored.len(), 2);
+    assert_eq!((a.q, a.pi_b, a.floored), (b.q, b.pi_b, b.floored));
 }
 
 #[test]

@@ -116,6 +116,22 @@ impl Hull {
         }
     }
 
+    /// Cuts the hull at the first segment whose slope, the reward it buys
+    /// per unit of expected cost, is below `floor`: SOLVE then never buys
+    /// reward at less than that price, and a budget past the last point kept
+    /// is left unspent (the budget stays an upper bound). `floor <= 0` keeps
+    /// the whole hull.
+    pub fn price_floor(&mut self, floor: f64) {
+        if floor > 0.0 {
+            let keep = self
+                .points
+                .windows(2)
+                .position(|w| w[1].q_r - w[0].q_r < floor * (w[1].q_c - w[0].q_c))
+                .map_or(self.points.len(), |i| i + 1);
+            self.points.truncate(keep);
+        }
+    }
+
     /// The hull points, cheapest first.
     pub fn points(&self) -> &[Point] {
         &self.points

@@ -116,6 +116,40 @@ fn budget_on_a_hull_point_plays_it_alone_in_effect() {
 }
 
 #[test]
+fn a_price_floor_cuts_the_hull_where_reward_gets_cheaper_than_it() {
+    // Hull (0, 0) -> (1, 4) -> (2, 6) -> (4, 7): slopes 4, 2, 0.5.
+    let hull = || {
+        Hull::build(&mut [
+            pt(0.0, 0.0, 0, 0.0),
+            pt(1.0, 4.0, 1, 0.0),
+            pt(2.0, 6.0, 1, 0.5),
+            pt(4.0, 7.0, 1, 1.0),
+        ])
+    };
+    let cut = |floor: f64| {
+        let mut h = hull();
+        h.price_floor(floor);
+        coords(&h)
+    };
+    assert_eq!(cut(0.0), coords(&hull()));
+    assert_eq!(cut(0.5), coords(&hull())); // slope 0.5 is not below 0.5
+    assert_eq!(cut(1.0), vec![(0.0, 0.0), (1.0, 4.0), (2.0, 6.0)]);
+    assert_eq!(cut(3.0), vec![(0.0, 0.0), (1.0, 4.0)]);
+    assert_eq!(cut(5.0), vec![(0.0, 0.0)]);
+    // With floor 3 a budget of 1.5 buys (1, 4) alone and leaves 0.5 unspent.
+    let mut h = hull();
+    h.price_floor(3.0);
+    let m = h.solve(1.5);
+    assert_eq!(m.feasibility, Feasibility::BeyondHull);
+    assert_eq!((m.q_c(), m.q_r()), (1.0, 4.0));
+    // Below the kept part nothing changes: β = 0.5 mixes (0, 0) and (1, 4).
+    assert_eq!(h.solve(0.5).q_r(), hull().solve(0.5).q_r());
+    let mut empty = Hull::default();
+    empty.price_floor(1.0);
+    assert!(empty.is_empty());
+}
+
+#[test]
 fn non_finite_points_are_ignored() {
     let mut pts = vec![
         pt(f64::NAN, 5.0, 0, 0.0),

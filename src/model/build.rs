@@ -36,7 +36,8 @@ impl Model {
             params.lambda,
             trained.q,
             trained.pi_b,
-        );
+        )
+        .with_floors(trained.floored);
         Ok(Model {
             info: TrainingInfo {
                 bftq_version: env!("CARGO_PKG_VERSION").to_string(),

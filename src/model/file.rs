@@ -13,8 +13,12 @@ use crate::params::{Algorithm, TrainParams, budget_grid};
 use crate::policy::BudgetedPolicy;
 
 const MAGIC: &[u8; 8] = b"BFTQMODL";
-/// The format this build writes, and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The newest format this build reads and writes. A model without price
+/// floors is written as format 1, byte for byte what builds before floors
+/// wrote; one with floors as format 2, whose payload carries the variants
+/// after the plain policy, so that a build that does not know floors refuses
+/// it instead of serving its plain policy alone.
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8;
 
 /// A model file that cannot be written or read.
@@ -69,14 +73,21 @@ impl Model {
             reason: format!("cannot encode: {reason}"),
         };
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
-        let policy = postcard::to_stdvec(&self.policy).map_err(|e| encode(e.to_string()))?;
+        let mut policy = postcard::to_stdvec(&self.policy).map_err(|e| encode(e.to_string()))?;
+        let version = if self.policy.floored.is_empty() {
+            1
+        } else {
+            let floored = postcard::to_stdvec(&self.policy.floored).map_err(|e| encode(e.to_string()))?;
+            policy.extend_from_slice(&floored);
+            2
+        };
         let mut payload = Vec::with_capacity(8 + info.len() + policy.len());
         payload.extend_from_slice(&(info.len() as u64).to_le_bytes());
         payload.extend_from_slice(&info);
         payload.extend_from_slice(&policy);
         let mut out = Vec::with_capacity(HEADER + payload.len() + 8);
         out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.extend_from_slice(&u32::to_le_bytes(version));
         out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
         out.extend_from_slice(&payload);
         out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
@@ -177,8 +188,17 @@ impl Model {
         let (info, policy) = payload[8..].split_at(info_len as usize);
         let info: TrainingInfo =
             serde_json::from_slice(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
-        let policy: BudgetedPolicy =
-            postcard::from_bytes(policy).map_err(|e| corrupt(format!("cannot decode the policy: {e}")))?;
+        let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
+        let (mut policy, rest): (BudgetedPolicy, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
+        if version >= 2 {
+            let (floored, after) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            policy.floored = floored;
+            if !after.is_empty() {
+                return Err(corrupt(format!("{} bytes after the policy", after.len())));
+            }
+        } else if !rest.is_empty() {
+            return Err(corrupt(format!("{} bytes after the policy", rest.len())));
+        }
         let model = Model { info, policy };
         model
             .validate()
@@ -197,6 +217,9 @@ impl Model {
         };
         let mut h = crate::hash::Fnv64::default();
         h.write(&postcard::to_stdvec(&self.policy).map_err(encode)?);
+        if !self.policy.floored.is_empty() {
+            h.write(&postcard::to_stdvec(&self.policy.floored).map_err(encode)?);
+        }
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
         h.write(self.info.data_fingerprint.as_bytes());
         Ok(format!("{:016x}", h.finish()))
@@ -232,6 +255,17 @@ impl Model {
             return Err("λ is not finite".into());
         }
         p.q.validate(p.state_dim, n, p.grid.len())?;
+        let floors: Vec<f64> = p.floored.iter().map(|v| v.floor).collect();
+        if floors != params.floors {
+            return Err(format!(
+                "the policy's price floors {floors:?} differ from the training settings' {:?}",
+                params.floors
+            ));
+        }
+        for v in &p.floored {
+            v.q.validate(p.state_dim, n, p.grid.len())?;
+            v.pi_b.validate(p.state_dim, p.grid.len(), PolicyTargets::width(n))?;
+        }
         match (p.algorithm, &p.pi_b) {
             (Algorithm::Bftq, Some(pi_b)) => pi_b.validate(p.state_dim, p.grid.len(), PolicyTargets::width(n)),
             (Algorithm::Ftq, None) => Ok(()),

@@ -3,10 +3,15 @@ use crate::fitted_q::tests::{fig3_batch, policy_of};
 use crate::params::TrainParams;
 
 fn model() -> Model {
+    model_with(Vec::new())
+}
+
+fn model_with(floors: Vec<f64>) -> Model {
     let batch = fig3_batch();
     let params = TrainParams {
         budget_max: 5.0,
         gamma: 1.0,
+        floors,
         ..TrainParams::default()
     };
     let policy = policy_of(&batch, params.clone());
@@ -67,4 +72,30 @@ fn inconsistent_models_are_refused() {
     m.info.params.budget_steps = 11;
     let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
     assert!(e.to_string().contains("grid"), "{e}");
+}
+
+#[test]
+fn price_floors_make_a_format_2_file_and_come_back_whole() {
+    let plain = model();
+    let floored = model_with(vec![1.0, 4.0]);
+    let version = |m: &Model| {
+        let b = m.to_bytes().expect("encodes");
+        u32::from_le_bytes([b[8], b[9], b[10], b[11]])
+    };
+    // Without floors: format 1, as written before floors existed.
+    assert_eq!((version(&plain), version(&floored)), (1, 2));
+    let back = Model::from_bytes(&floored.to_bytes().expect("encodes"), "m").expect("loads");
+    assert_eq!(back.policy.floors(), vec![0.0, 1.0, 4.0]);
+    assert_eq!(back, floored);
+    assert_ne!(floored.fingerprint().expect("fp"), plain.fingerprint().expect("fp"));
+    // The settings and the variants must agree.
+    let mut m = model_with(vec![1.0, 4.0]);
+    m.info.params.floors = vec![1.0, 5.0];
+    let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
+    assert!(e.to_string().contains("price floors"), "{e}");
+    // A format 2 header on a file without the variants is refused.
+    let mut bytes = plain.to_bytes().expect("encodes");
+    bytes[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let e = Model::from_bytes(&bytes, "m").expect_err("refused");
+    assert!(matches!(e, ModelError::Corrupt { .. }), "{e}");
 }

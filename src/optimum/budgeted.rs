@@ -60,12 +60,7 @@ pub(crate) fn budgeted_values(
         for (s, moves) in rows.iter().enumerate() {
             state_points(moves, &next, grid, &mut points);
             hull.rebuild(&mut points);
-            if floor > 0.0 {
-                let keep = priced_len(hull.points(), floor);
-                points.clear();
-                points.extend_from_slice(&hull.points()[..keep]);
-                hull.rebuild(&mut points);
-            }
+            hull.price_floor(floor);
             for (j, &b) in grid.iter().enumerate() {
                 now[s * k + j] = hull.value_at(b);
             }
@@ -75,14 +70,6 @@ pub(crate) fn budgeted_values(
     state_points(&rows[start], &next, grid, &mut points);
     hull.rebuild(&mut points);
     budgets.iter().map(|&b| hull.value_at(b)).collect()
-}
-
-/// How many hull points (cheapest first) come before the first segment
-/// whose slope is below `floor`.
-fn priced_len(hull: &[Point], floor: f64) -> usize {
-    hull.windows(2)
-        .position(|w| w[1].q_r - w[0].q_r < floor * (w[1].q_c - w[0].q_c))
-        .map_or(hull.len(), |i| i + 1)
 }
 
 /// One state's points into `points`: stopping, and each move at each grid
@@ -217,6 +204,5 @@ mod tests {
                 "({r}, {c}) vs ({wr}, {wc})"
             );
         }
-        assert_eq!(priced_len(&[], 1.0), 0);
     }
 }

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Decision, PolicyError};
-use crate::fitted_q::{BudgetModel, PolicyTargets, QFunctions, QScratch, greedy, hull_points};
+use crate::fitted_q::{BudgetModel, PolicyTargets, QFunctions, QScratch, Variant, greedy, hull_points};
 use crate::hull::{Feasibility, Hull, Mixture};
 use crate::params::Algorithm;
 use crate::rng::Rng;
@@ -32,6 +32,11 @@ pub struct BudgetedPolicy {
     pub(crate) lambda: f64,
     pub(crate) q: QFunctions,
     pub(crate) pi_b: Option<BudgetModel>,
+    /// BFTQ only: the price-floor variants, in increasing floor. Encoded
+    /// apart from the plain policy (model format 2), so that a model
+    /// without floors is the same bytes as before they existed.
+    #[serde(skip)]
+    pub(crate) floored: Vec<Variant>,
 }
 
 /// A probability below this is treated as "not played" when recovering a
@@ -57,7 +62,33 @@ impl BudgetedPolicy {
             lambda,
             q,
             pi_b,
+            floored: Vec::new(),
         }
+    }
+
+    /// Adds price-floor variants (BFTQ, trained on the same batch and grid).
+    pub fn with_floors(mut self, floored: Vec<Variant>) -> Self {
+        self.floored = floored;
+        self
+    }
+
+    /// The price floors a decision can follow, by variant index: 0 (the
+    /// plain policy) first, then each variant's. A model trained without
+    /// floors has the single `[0]`.
+    pub fn floors(&self) -> Vec<f64> {
+        std::iter::once(0.0)
+            .chain(self.floored.iter().map(|v| v.floor))
+            .collect()
+    }
+
+    /// The variant index of the price floor `floor` (exact), if the model has it.
+    pub fn floor_index(&self, floor: f64) -> Option<usize> {
+        self.floors().iter().position(|&f| f == floor)
+    }
+
+    /// The price-floor variants.
+    pub fn floored(&self) -> &[Variant] {
+        &self.floored
     }
 
     /// The algorithm that trained it.
@@ -112,33 +143,77 @@ impl BudgetedPolicy {
         Ok(())
     }
 
-    /// Decides at `state` with `budget`, drawing the action from `rng`.
+    /// Decides at `state` with `budget`, drawing the action from `rng`: an
+    /// episode's first step ([`BudgetedPolicy::decide`] with no floor).
     pub fn act(&self, state: &[f64], budget: f64, mode: Mode, rng: &mut Rng) -> Result<Decision, PolicyError> {
+        self.decide(state, budget, None, mode, rng)
+    }
+
+    /// Decides at `state` with `budget` following the variant `floor` (an
+    /// index of [`BudgetedPolicy::floors`]), or, with `None`, as an
+    /// episode's first step: a model with price floors then solves each
+    /// variant's hull exactly (unfloored: the floor holds past the first
+    /// step) and plays the variant whose mixture earns most within the
+    /// budget (the cheapest when none is within it), which the decision's
+    /// `floor` names for the rest of the episode; a model without floors
+    /// decides with its plain policy.
+    ///
+    /// # Panics
+    /// If `floor` is not an index of [`BudgetedPolicy::floors`] (the
+    /// callers map a user's floor value with [`BudgetedPolicy::floor_index`]).
+    pub fn decide(
+        &self,
+        state: &[f64],
+        budget: f64,
+        floor: Option<usize>,
+        mode: Mode,
+        rng: &mut Rng,
+    ) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
         let clamped = budget > self.budget_max();
         let beta = budget.min(self.budget_max());
+        let mut d = match floor {
+            _ if self.algorithm == Algorithm::Ftq => return Ok(self.greedy_decision(state, budget)),
+            None if !self.floored.is_empty() => self.first_step(state, beta, rng),
+            None | Some(0) => self.follow(&self.q, self.pi_b.as_ref(), 0.0, state, beta, mode, rng),
+            Some(i) => {
+                let v = &self.floored[i - 1];
+                self.follow(&v.q, Some(&v.pi_b), v.floor, state, beta, mode, rng)
+            }
+        };
+        if !self.floored.is_empty() {
+            let i = floor.unwrap_or(d.variant);
+            d.variant = i;
+            d.floor = Some(self.floors()[i]);
+        }
+        d.budget_clamped = clamped;
+        Ok(d)
+    }
+
+    /// One variant's decision at `beta` (at most the top of the grid).
+    #[allow(clippy::too_many_arguments)]
+    fn follow(
+        &self,
+        q: &QFunctions,
+        pi_b: Option<&BudgetModel>,
+        floor: f64,
+        state: &[f64],
+        beta: f64,
+        mode: Mode,
+        rng: &mut Rng,
+    ) -> Decision {
         // The fitted mode first reads π and b, and the Q-functions only of
         // the actions it plays, at the grid budgets around their next
         // budgets: when one of those points costs at most β by Q_c, SOLVE
         // would find the budget feasible, and no other prediction is needed.
-        let mut fitted = match (&self.pi_b, mode, self.algorithm) {
-            (Some(pi_b), Mode::Fitted, Algorithm::Bftq) => Some(self.fitted_mixture(pi_b, state, beta)),
+        let mut fitted = match (pi_b, mode) {
+            (Some(pi_b), Mode::Fitted) => Some(self.fitted_mixture(q, pi_b, state, beta)),
             _ => None,
         };
         if let Some(m) = fitted.take_if(|m| m.cheapest <= beta) {
-            return Ok(self.fitted_decision(m, beta, clamped, rng));
+            return self.fitted_decision(m, beta, rng);
         }
-        let mut q_block = Vec::new();
-        self.q.predict(
-            state,
-            self.state_dim,
-            &self.grid,
-            &mut q_block,
-            &mut QScratch::default(),
-        );
-        if self.algorithm == Algorithm::Ftq {
-            return Ok(self.greedy_decision(&q_block, budget));
-        }
+        let q_block = self.predict(q, state);
         // SOLVE finds no feasible mixture exactly when every point of the
         // hull, whose cheapest point is the cheapest of all, costs more than
         // β: the fitted mode needs no hull to know it.
@@ -146,18 +221,66 @@ impl BudgetedPolicy {
             .chunks_exact(2)
             .any(|p| p[0].is_finite() && p[1].is_finite() && p[1] <= beta);
         let mut d = match (fitted, infeasible) {
-            (Some(m), false) => self.fitted_decision(m, beta, clamped, rng),
+            (Some(m), false) => self.fitted_decision(m, beta, rng),
             _ => {
-                let mut points = Vec::new();
-                hull_points(&q_block, &self.grid, &mut points);
-                let mixture = Hull::build(&mut points).solve(beta);
+                let mut hull = self.hull(&q_block);
+                hull.price_floor(floor);
+                let mixture = hull.solve(beta);
                 debug_assert_eq!(infeasible, mixture.feasibility == Feasibility::Infeasible);
                 self.hull_decision(&mixture, beta, mode, rng)
             }
         };
         d.infeasible = infeasible;
-        d.budget_clamped = clamped;
-        Ok(d)
+        d
+    }
+
+    /// An episode's first step with price floors: every variant's whole
+    /// hull solved at `beta`, the best within it played.
+    fn first_step(&self, state: &[f64], beta: f64, rng: &mut Rng) -> Decision {
+        let solved: Vec<Mixture> = std::iter::once(&self.q)
+            .chain(self.floored.iter().map(|v| &v.q))
+            .map(|q| self.hull(&self.predict(q, state)).solve(beta))
+            .collect();
+        let feasible = |m: &Mixture| m.feasibility != Feasibility::Infeasible;
+        // Ties go to the lower floor (the plain policy first).
+        let best = if solved.iter().any(feasible) {
+            (0..solved.len())
+                .filter(|&i| feasible(&solved[i]))
+                .fold(None, |best: Option<usize>, i| match best {
+                    Some(b) if solved[b].q_r() >= solved[i].q_r() => Some(b),
+                    _ => Some(i),
+                })
+        } else {
+            (0..solved.len()).fold(None, |best: Option<usize>, i| match best {
+                Some(b) if solved[b].q_c() <= solved[i].q_c() => Some(b),
+                _ => Some(i),
+            })
+        };
+        let i = best.unwrap_or(0);
+        let mut d = self.hull_decision(&solved[i], beta, Mode::Hull, rng);
+        d.infeasible = !feasible(&solved[i]);
+        d.variant = i;
+        d
+    }
+
+    /// Every action at every grid budget, by `q`, at one state.
+    fn predict(&self, q: &QFunctions, state: &[f64]) -> Vec<f64> {
+        let mut q_block = Vec::new();
+        q.predict(
+            state,
+            self.state_dim,
+            &self.grid,
+            &mut q_block,
+            &mut QScratch::default(),
+        );
+        q_block
+    }
+
+    /// The hull of one state's prediction block.
+    fn hull(&self, q_block: &[f64]) -> Hull {
+        let mut points = Vec::new();
+        hull_points(q_block, &self.grid, &mut points);
+        Hull::build(&mut points)
     }
 
     fn decision(
@@ -180,11 +303,14 @@ impl BudgetedPolicy {
             budget_clamped: false,
             budget_used: budget,
             mode: mode.to_string(),
+            floor: None,
+            variant: 0,
         }
     }
 
-    fn greedy_decision(&self, q_block: &[f64], budget: f64) -> Decision {
-        let a = greedy(q_block, self.lambda);
+    fn greedy_decision(&self, state: &[f64], budget: f64) -> Decision {
+        let q_block = self.predict(&self.q, state);
+        let a = greedy(&q_block, self.lambda);
         let mut p = vec![0.0; self.n_actions()];
         p[a] = 1.0;
         let mut d = self.decision(a, p, vec![budget; self.n_actions()], budget, "greedy");
@@ -214,7 +340,7 @@ impl BudgetedPolicy {
     /// π and b read at the two grid budgets around `beta`, mixed linearly:
     /// a mixture of the two grid solutions, whose expected cost is the same
     /// mix of theirs; valued with the Q-functions of the actions it plays.
-    fn fitted_mixture(&self, pi_b: &BudgetModel, state: &[f64], beta: f64) -> FittedMixture {
+    fn fitted_mixture(&self, q: &QFunctions, pi_b: &BudgetModel, state: &[f64], beta: f64) -> FittedMixture {
         let n = self.n_actions();
         let width = PolicyTargets::width(n);
         let (j, w) = self.bracket(beta);
@@ -240,7 +366,7 @@ impl BudgetedPolicy {
             // (Q_r, Q_c) of `a` at its next budget, linear between the two
             // grid budgets around it.
             let (j, w) = self.bracket(next[a]);
-            self.q.models()[a].predict_pair(state, &self.grid, j, &mut pair);
+            q.models()[a].predict_pair(state, &self.grid, j, &mut pair);
             reward += p[a] * ((1.0 - w) * pair[0] + w * pair[2]);
             cost += p[a] * ((1.0 - w) * pair[1] + w * pair[3]);
             cheapest = cheapest.min(pair[1]).min(pair[3]);
@@ -255,12 +381,11 @@ impl BudgetedPolicy {
     }
 
     /// Draws the action of a fitted mixture.
-    fn fitted_decision(&self, m: FittedMixture, beta: f64, clamped: bool, rng: &mut Rng) -> Decision {
+    fn fitted_decision(&self, m: FittedMixture, beta: f64, rng: &mut Rng) -> Decision {
         let action = rng.categorical(&m.p);
         let mut d = self.decision(action, m.p, m.next, beta, "fitted");
         d.expected_reward = m.reward;
         d.expected_cost = m.cost;
-        d.budget_clamped = clamped;
         d
     }
 

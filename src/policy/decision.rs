@@ -31,11 +31,19 @@ pub struct Decision {
     pub budget_used: f64,
     /// `fitted`, `hull` or `greedy` (FTQ).
     pub mode: String,
+    /// Models with price floors only: the floor of the variant that decided,
+    /// which the episode keeps (the first step picks it; pass it back to a
+    /// stateless act to continue the episode).
+    #[serde(default)]
+    pub floor: Option<f64>,
+    /// The index of that variant in the model's floors.
+    #[serde(skip)]
+    pub variant: usize,
 }
 
 impl Decision {
-    /// How many fields [`Decision::serialize_fields`] writes.
-    pub const FIELDS: usize = 11;
+    /// How many fields [`Decision::serialize_fields`] writes, at most.
+    pub const FIELDS: usize = 12;
 
     /// Writes the decision's fields, in declaration order, into a struct
     /// being serialized. Answers that put a decision beside fields of their
@@ -52,7 +60,11 @@ impl Decision {
         s.serialize_field("infeasible", &self.infeasible)?;
         s.serialize_field("budget_clamped", &self.budget_clamped)?;
         s.serialize_field("budget_used", &self.budget_used)?;
-        s.serialize_field("mode", &self.mode)
+        s.serialize_field("mode", &self.mode)?;
+        match self.floor {
+            Some(floor) => s.serialize_field("floor", &floor),
+            None => s.skip_field("floor"),
+        }
     }
 }
 

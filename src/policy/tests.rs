@@ -109,9 +109,27 @@ fn a_decision_serializes_every_field_once_in_order() {
     assert_eq!(back, d);
     let value: serde_json::Value = serde_json::from_str(&json).expect("json");
     let keys: Vec<&str> = value.as_object().expect("object").keys().map(String::as_str).collect();
-    assert_eq!(keys.len(), Decision::FIELDS);
+    // A model without price floors has no `floor` to tell.
+    assert_eq!(keys.len(), Decision::FIELDS - 1);
     assert!(json.starts_with("{\"action\":"), "{json}");
     assert!(json.ends_with("\"mode\":\"fitted\"}"), "{json}");
+    let p = policy_of(
+        &fig1_batch(),
+        TrainParams {
+            floors: vec![20.0],
+            ..exact(1.0)
+        },
+    );
+    let d = p
+        .decide(&one_hot(0, 1), 0.5, Some(1), Mode::Fitted, &mut Rng::new(3))
+        .expect("acts");
+    let json = serde_json::to_string(&d).expect("serializes");
+    let back: Decision = serde_json::from_str(&json).expect("reads back");
+    assert_eq!((back.floor, d.variant), (Some(20.0), 1));
+    assert_eq!(Decision { variant: 1, ..back }, d);
+    let value: serde_json::Value = serde_json::from_str(&json).expect("json");
+    assert_eq!(value.as_object().expect("object").len(), Decision::FIELDS);
+    assert!(json.ends_with("\"floor\":20.0}"), "{json}");
 }
 
 /// The fitted mode predicts the Q-functions of the actions it plays only,

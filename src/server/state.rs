@@ -99,6 +99,8 @@ struct ModelView<'a> {
     actions: &'a [String],
     budget_grid: &'a [f64],
     budget_max: f64,
+    /// The price floors a decision can follow ([0] without --floors).
+    price_floors: Vec<f64>,
     algorithm: Algorithm,
     gamma: f64,
     gamma_c: f64,
@@ -135,6 +137,7 @@ impl<'a> ModelView<'a> {
             actions: policy.action_names(),
             budget_grid: policy.grid(),
             budget_max: policy.budget_max(),
+            price_floors: policy.floors(),
             algorithm: policy.algorithm(),
             gamma: info.params.gamma,
             gamma_c: info.params.gamma_c,

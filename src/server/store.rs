@@ -119,6 +119,8 @@ struct Episode {
     gone: bool,
     /// The last act and its state, to answer a retry of its step.
     last: Option<(Vec<f64>, Arc<Acted>)>,
+    /// The policy variant (price floor) its first step picked.
+    floor: Option<usize>,
 }
 
 impl Episode {
@@ -134,9 +136,11 @@ impl Episode {
     /// Decides the next step and moves the budget chain on.
     fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Arc<Acted>, ApiError>
     where
-        F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
+        F: FnOnce(f64, u64, u64, Option<usize>) -> Result<Decision, ApiError>,
     {
-        let decision = decide(self.budget, self.seed, self.step)?;
+        let decision = decide(self.budget, self.seed, self.step, self.floor)?;
+        // The first decision picks the price-floor variant; the episode keeps it.
+        self.floor = Some(decision.variant);
         let acted = Arc::new(Acted {
             budget: self.budget,
             step: self.step,
@@ -262,6 +266,7 @@ impl EpisodeStore {
             ended: false,
             gone: false,
             last: None,
+            floor: None,
         };
         loop {
             let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));
@@ -274,13 +279,14 @@ impl EpisodeStore {
         }
     }
 
-    /// Acts on episode `id` at `state`: `decide(budget, seed, step)` makes the
-    /// decision, under the episode's lock. With `step`, the act must be the
+    /// Acts on episode `id` at `state`: `decide(budget, seed, step, floor)`
+    /// makes the decision, under the episode's lock (`floor`: none at the
+    /// first step, then the variant the first decision named). With `step`, the act must be the
     /// next step, or a retry of the last one with the same state (which
     /// returns the same act and changes nothing).
     pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Arc<Acted>, ApiError>
     where
-        F: FnOnce(f64, u64, u64) -> Result<Decision, ApiError>,
+        F: FnOnce(f64, u64, u64, Option<usize>) -> Result<Decision, ApiError>,
     {
         self.with_episode(id, |ep, now| {
             if ep.ended {

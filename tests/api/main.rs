@@ -8,6 +8,7 @@ mod controller;
 mod determinism;
 mod episodes;
 mod errors;
+mod floors;
 mod lifetime;
 mod limits;
 mod metrics;

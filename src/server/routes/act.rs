@@ -23,6 +23,9 @@ struct ActBody {
     budget: Budget,
     /// Without one, a fresh seed is drawn (and returned).
     seed: Option<Whole>,
+    /// The price floor to follow, one of the model's (`floor` of an earlier
+    /// answer); without one, the decision is an episode's first step.
+    floor: Option<f64>,
 }
 
 /// The decision, with the budget and seed it was made with, so that it can
@@ -52,8 +55,21 @@ async fn act_stateless(
 ) -> Result<extract::Json<ActResponse>, ApiError> {
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
+    let floor = match body.floor {
+        None => None,
+        Some(f) => Some(app.policy.floor_index(f).ok_or_else(|| {
+            let floors = app.policy.floors();
+            ApiError::invalid(
+                "floor",
+                None,
+                format!("{f} is not a price floor of this model (its floors: {floors:?})"),
+            )
+        })?),
+    };
     let mut rng = Rng::stream(seed, 0);
-    let decision = app.policy.act(&body.state, budget, app.settings.mode, &mut rng)?;
+    let decision = app
+        .policy
+        .decide(&body.state, budget, floor, app.settings.mode, &mut rng)?;
     app.metrics.decided(&decision);
     Ok(extract::Json(ActResponse { budget, seed, decision }))
 }

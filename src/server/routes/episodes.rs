@@ -82,9 +82,9 @@ async fn episodes_act(
     policy.check(&body.state, 0.0)?;
     let acted = app
         .store
-        .act(id, &body.state, body.step.map(|s| s.0), |budget, seed, step| {
+        .act(id, &body.state, body.step.map(|s| s.0), |budget, seed, step, floor| {
             let mut rng = Rng::stream(seed, step);
-            let decision = policy.act(&body.state, budget, app.settings.mode, &mut rng)?;
+            let decision = policy.decide(&body.state, budget, floor, app.settings.mode, &mut rng)?;
             // Here, not after: a retried step replays its decision without a new one.
             app.metrics.decided(&decision);
             Ok(decision)

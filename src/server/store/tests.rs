@@ -15,7 +15,7 @@ fn store(ttl_ms: u64, max: usize) -> EpisodeStore {
 }
 
 /// A decision passing on 90% of the budget; its action is the step mod 3.
-fn halve(budget: f64, _seed: u64, step: u64) -> Result<Decision, ApiError> {
+fn halve(budget: f64, _seed: u64, step: u64, _floor: Option<usize>) -> Result<Decision, ApiError> {
     Ok(Decision {
         action: (step % 3) as usize,
         action_name: "a".into(),
@@ -28,6 +28,8 @@ fn halve(budget: f64, _seed: u64, step: u64) -> Result<Decision, ApiError> {
         budget_clamped: false,
         budget_used: budget,
         mode: "fitted".into(),
+        floor: None,
+        variant: 0,
     })
 }
 
@@ -50,12 +52,30 @@ fn acts_advance_the_step_and_the_budget() {
 }
 
 #[test]
+fn the_first_decision_names_the_floor_every_later_one_gets() {
+    let s = store(60_000, 10);
+    let id = s.start(budget(1.0), None).unwrap().episode_id;
+    let mut seen = Vec::new();
+    for _ in 0..3 {
+        s.act(id, &[0.0], None, |b, seed, step, floor| {
+            seen.push(floor);
+            // The first decision picks variant 2; later ones follow theirs.
+            let mut d = halve(b, seed, step, floor)?;
+            d.variant = floor.unwrap_or(2);
+            Ok(d)
+        })
+        .unwrap();
+    }
+    assert_eq!(seen, vec![None, Some(2), Some(2)]);
+}
+
+#[test]
 fn a_retry_returns_the_same_act_and_changes_nothing() {
     let s = store(60_000, 10);
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let first = s.act(id, &[1.0, 2.0], Some(0), halve).unwrap();
     let again = s
-        .act(id, &[1.0, 2.0], Some(0), |_, _, _| {
+        .act(id, &[1.0, 2.0], Some(0), |_, _, _, _| {
             panic!("a retry must not decide again")
         })
         .unwrap();
@@ -87,7 +107,9 @@ fn a_failed_decision_does_not_advance() {
     let s = store(60_000, 10);
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let e = s
-        .act(id, &[0.0], None, |_, _, _| Err(ApiError::invalid("state", None, "bad")))
+        .act(id, &[0.0], None, |_, _, _, _| {
+            Err(ApiError::invalid("state", None, "bad"))
+        })
         .unwrap_err();
     assert_eq!(e.code(), "invalid_value");
     assert_eq!(s.get(id).unwrap().step, 0);
