@@ -9,8 +9,9 @@
 # answer 404, but DELETE *ends* an episode (CONTRACTS §4): GET shows it with
 # `ended: true`, and acting on it answers 409 `episode_ended`.
 # `positive_data_acceptance` also accepts 422 on the two act operations: a
-# state's length must be the served model's `state_dim`, which a static spec
-# cannot fix; every other operation gets the check unchanged.
+# state's length must be the served model's `state_dim`, and a stateless
+# act's `floor` one of its price floors, which a static spec cannot fix;
+# every other operation gets the check unchanged.
 #
 # Environment: SCHEMATHESIS_SEED (default 1), SCHEMATHESIS_MAX_EXAMPLES
 # (default 100 per operation).

@@ -144,7 +144,6 @@ paths:
                 actions: [move_right, move_bottom, dont_move]
                 budget_grid: [0.0, 0.25, 0.5, 0.75, 1.0]
                 budget_max: 1.0
-                price_floors: [0.0]
                 algorithm: bftq
                 gamma: 0.98
                 gamma_c: 1.0
@@ -258,7 +257,9 @@ paths:
         Decides with the episode's budget, then sets it to the decision's
         `next_budget`. With `step`, the act must be the next step, or a retry
         of the last one with the same state, which answers the same decision
-        again and changes nothing (so a retried request is safe).
+        again and changes nothing (so a retried request is safe). On a model
+        with price floors the first step picks the floor (the variant that
+        earns most within the budget) and every later step follows it.
       parameters:
         - $ref: "#/components/parameters/EpisodeId"
         - $ref: "#/components/parameters/RequestId"
@@ -380,7 +381,10 @@ paths:
       description: |
         Draws from stream 0 of the seed: the first step of an episode with the
         same seed decides the same. Without a `seed`, one is drawn and
-        returned, so that the decision can be replayed.
+        returned, so that the decision can be replayed. On a model with price
+        floors, a request without `floor` is an episode's first step, which
+        picks one; a caller that keeps its own episode sends that `floor`
+        back with every later step.
       parameters:
         - $ref: "#/components/parameters/RequestId"
       requestBody:
@@ -598,7 +602,8 @@ components:
       description: |
         Valid JSON, invalid values (`invalid_value`): a missing, unknown or
         mistyped field, a number out of range (a negative budget or seed, or
-        `1e999`), a state whose length is not the model's `state_dim`.
+        `1e999`), a state whose length is not the model's `state_dim`, a
+        `floor` that is not one of the model's price floors.
         `details.field` is the top-level field at fault (null when the body
         is not an object), `details.path` where in it.
       headers:
@@ -762,11 +767,13 @@ components:
         floor:
           description: |
             The price floor to follow: one of the model's (`price_floors` of
-            `GET /v1/model`), as the `floor` of the episode's first decision
-            named it. Without one (or null), the decision is an episode's
-            first step, which picks the floor. Any other value is a 422.
+            `GET /v1/model`; 0 for a model without floors), as the `floor` of
+            the episode's first decision named it. Without one (or null), the
+            decision is an episode's first step, which picks the floor. Any
+            other value is a 422 naming `floor`.
           oneOf:
             - type: number
+              minimum: 0
             - type: "null"
       examples:
         - state: [0.0, 0.0]
@@ -799,6 +806,10 @@ components:
         last_used_at:
           description: The last create, act, retry or end (a read does not count).
           $ref: "#/components/schemas/Timestamp"
+        floor:
+          description: Models with price floors only, once the first step is played — the floor it picked, which every later step follows.
+          type: number
+          minimum: 0
 
     Decision:
       description: What the policy decides for a state and a budget (also `bftq act`).
@@ -946,9 +957,9 @@ components:
           minimum: 0
         price_floors:
           description: |
-            The price floors a decision can follow, increasing: 0 (the plain
-            BFTQ policy) first, then those the model was trained with
-            (`bftq train --floors`). `[0]` for a model without floors.
+            Models trained with price floors (`bftq train --floors`) only:
+            the floors a decision can follow, increasing, 0 (the plain BFTQ
+            policy) first.
           type: array
           minItems: 1
           items:
@@ -1228,7 +1239,7 @@ components:
                   additionalProperties: false
                   properties:
                     field:
-                      description: The top-level field at fault (`state`, `budget`, `seed`, `step`, or an unknown one); null when the body is not an object.
+                      description: The top-level field at fault (`state`, `budget`, `seed`, `step`, `floor`, or an unknown one); null when the body is not an object.
                       type: [string, "null"]
                     path:
                       description: Where in the field (`state[1]`); null when the body is not an object.

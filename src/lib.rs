@@ -15,7 +15,7 @@
 //! - [`regressor`]: fit/predict traits, multi-output regression trees and extra-trees.
 //! - [`hull`]: the upper concave hull of (Q_c, Q_r) points and SOLVE, the mixture for a budget.
 //! - [`fitted_q`]: the BFTQ and FTQ(λ) trainers and their budget representations.
-//! - [`policy`]: `BudgetedPolicy::act(state, budget) -> Decision`, fitted or exact-hull execution.
+//! - [`policy`]: `BudgetedPolicy::act(state, budget) -> Decision` (and `decide` with a price floor), fitted or exact-hull execution.
 //! - [`model`]: the versioned, checksummed model file: save, load, validate.
 //! - [`params`]: training hyperparameters, checked once into valid types.
 //! - [`env`]: simulators: the `Env` trait and the paper's continuous 2-D world.

@@ -182,22 +182,7 @@ impl TrainParams {
                 return Err(ParamsError::new("action_names", "one name per action", names.join(",")));
             }
         }
-        if !self.floors.is_empty() {
-            let list = || self.floors.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
-            if self.algo != Algorithm::Bftq {
-                return Err(ParamsError::new("floors", "no price floor with FTQ", list()));
-            }
-            if self.floors.len() > MAX_FLOORS
-                || self.floors.iter().any(|f| !(f.is_finite() && *f > 0.0))
-                || self.floors.windows(2).any(|w| w[0] >= w[1])
-            {
-                return Err(ParamsError::new(
-                    "floors",
-                    "at most 16 finite numbers > 0, increasing",
-                    list(),
-                ));
-            }
-        }
+        self.check_floors()?;
         let forest = self.regressor.check()?;
         let grid = budget_grid(self.budget_max, self.budget_steps);
         Ok(ValidTrainParams {
@@ -205,6 +190,30 @@ impl TrainParams {
             forest,
             grid,
         })
+    }
+}
+
+impl TrainParams {
+    /// Checks the price floors (also of a model read from a file).
+    pub(crate) fn check_floors(&self) -> Result<(), ParamsError> {
+        if self.floors.is_empty() {
+            return Ok(());
+        }
+        let list = || self.floors.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
+        if self.algo != Algorithm::Bftq {
+            return Err(ParamsError::new("floors", "no price floor with FTQ", list()));
+        }
+        if self.floors.len() > MAX_FLOORS
+            || self.floors.iter().any(|f| !(f.is_finite() && *f > 0.0))
+            || self.floors.windows(2).any(|w| w[0] >= w[1])
+        {
+            return Err(ParamsError::new(
+                "floors",
+                "at most 16 finite numbers > 0, increasing",
+                list(),
+            ));
+        }
+        Ok(())
     }
 }
 

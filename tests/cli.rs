@@ -140,6 +140,27 @@ fn price_floors_through_train_act_and_inspect() {
     let model = train_exact(dir.path(), GAMBLE, "0.2", &["--floors", "2,20"]);
     let info: Value = serde_json::from_str(&ok(&["inspect", "--model", &model])).unwrap();
     assert_eq!(info["price_floors"], serde_json::json!([0.0, 2.0, 20.0]), "{info}");
+    let plain: Value = serde_json::from_str(&ok(&[
+        "inspect",
+        "--model",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/models/paper-5x5.bftq"),
+    ]))
+    .unwrap();
+    assert!(plain.get("price_floors").is_none(), "{plain}");
+    // Floor 0 is a model's plain policy, floors or not.
+    let d: Value = serde_json::from_str(&ok(&[
+        "act",
+        "--model",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/models/paper-5x5.bftq"),
+        "--state",
+        "0,0",
+        "--budget",
+        "0.1",
+        "--floor",
+        "0",
+    ]))
+    .unwrap();
+    assert!(d.get("floor").is_none(), "{d}");
     // The first step picks floor 2: s2's purchase is off its hull, so the
     // budget goes where it buys 10 per unit (hand-worked in the library's
     // tests: 0.5 for 0.05, where the plain policy gets 0.275).

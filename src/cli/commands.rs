@@ -159,15 +159,17 @@ fn act_cmd(a: ActArgs) -> Result<()> {
 fn inspect_cmd(a: InspectArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
     let p = &model.policy;
-    let info = serde_json::json!({
+    let mut info = serde_json::json!({
         "fingerprint": model.fingerprint()?,
         "algorithm": p.algorithm(),
         "state_dim": p.state_dim(),
         "actions": p.action_names(),
         "budget_grid": p.grid(),
-        "price_floors": p.floors(),
         "training": model.info,
     });
+    if !p.floored().is_empty() {
+        info["price_floors"] = serde_json::json!(p.floors());
+    }
     say!("{}", serde_json::to_string_pretty(&info)?);
     Ok(())
 }

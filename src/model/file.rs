@@ -191,7 +191,10 @@ impl Model {
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
         let (mut policy, rest): (BudgetedPolicy, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
         if version >= 2 {
-            let (floored, after) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            let (floored, after): (Vec<_>, _) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            if floored.is_empty() {
+                return Err(corrupt("format 2 without price floors".into()));
+            }
             policy.floored = floored;
             if !after.is_empty() {
                 return Err(corrupt(format!("{} bytes after the policy", after.len())));
@@ -255,6 +258,7 @@ impl Model {
             return Err("λ is not finite".into());
         }
         p.q.validate(p.state_dim, n, p.grid.len())?;
+        params.check_floors().map_err(|e| e.to_string())?;
         let floors: Vec<f64> = p.floored.iter().map(|v| v.floor).collect();
         if floors != params.floors {
             return Err(format!(

@@ -93,6 +93,12 @@ fn price_floors_make_a_format_2_file_and_come_back_whole() {
     m.info.params.floors = vec![1.0, 5.0];
     let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
     assert!(e.to_string().contains("price floors"), "{e}");
+    // Floors out of order are refused as training would refuse them.
+    let mut m = model_with(vec![1.0, 4.0]);
+    m.info.params.floors = vec![4.0, 1.0];
+    m.policy.floored.reverse();
+    let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
+    assert!(e.to_string().contains("increasing"), "{e}");
     // A format 2 header on a file without the variants is refused.
     let mut bytes = plain.to_bytes().expect("encodes");
     bytes[8..12].copy_from_slice(&2u32.to_le_bytes());

@@ -34,7 +34,9 @@ pub struct BudgetedPolicy {
     pub(crate) pi_b: Option<BudgetModel>,
     /// BFTQ only: the price-floor variants, in increasing floor. Encoded
     /// apart from the plain policy (model format 2), so that a model
-    /// without floors is the same bytes as before they existed.
+    /// without floors is the same bytes as before they existed; the serde
+    /// encoding of this type leaves them out ([`crate::model::Model::to_bytes`]
+    /// writes them).
     #[serde(skip)]
     pub(crate) floored: Vec<Variant>,
 }
@@ -158,9 +160,9 @@ impl BudgetedPolicy {
     /// `floor` names for the rest of the episode; a model without floors
     /// decides with its plain policy.
     ///
-    /// # Panics
-    /// If `floor` is not an index of [`BudgetedPolicy::floors`] (the
-    /// callers map a user's floor value with [`BudgetedPolicy::floor_index`]).
+    /// `floor` must be an index of [`BudgetedPolicy::floors`] (map a floor
+    /// value with [`BudgetedPolicy::floor_index`]), else
+    /// [`PolicyError::UnknownFloor`].
     pub fn decide(
         &self,
         state: &[f64],
@@ -170,6 +172,12 @@ impl BudgetedPolicy {
         rng: &mut Rng,
     ) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
+        if let Some(index) = floor.filter(|&i| i > self.floored.len()) {
+            return Err(PolicyError::UnknownFloor {
+                index,
+                count: self.floored.len() + 1,
+            });
+        }
         let clamped = budget > self.budget_max();
         let beta = budget.min(self.budget_max());
         let mut d = match floor {

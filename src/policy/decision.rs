@@ -36,7 +36,10 @@ pub struct Decision {
     /// stateless act to continue the episode).
     #[serde(default)]
     pub floor: Option<f64>,
-    /// The index of that variant in the model's floors.
+    /// The index of that variant in the model's floors, to pass back to
+    /// [`BudgetedPolicy::decide`](super::BudgetedPolicy::decide). Not in the
+    /// JSON: a decision read back from JSON has 0 here; map its `floor`
+    /// with [`BudgetedPolicy::floor_index`](super::BudgetedPolicy::floor_index).
     #[serde(skip)]
     pub variant: usize,
 }

@@ -1,4 +1,7 @@
-//! The budgeted policy: `act(state, budget) -> Decision`.
+//! The budgeted policy: `act(state, budget) -> Decision`, and
+//! `decide(state, budget, floor)` for models with price floors: an
+//! episode's first step (no floor) solves every variant's hull and picks
+//! the variant, whose index the decision carries; later steps pass it back.
 //!
 //! Two execution modes. `fitted` (the default) reads the fitted π and b
 //! (paper eq. 9-10), interpolating between the two grid budgets around the
@@ -23,6 +26,8 @@ pub enum PolicyError {
     StateNotFinite { index: usize, value: f64 },
     #[error("budget must be a finite number >= 0, found {0}")]
     Budget(f64),
+    #[error("no price floor of index {index}: the model has {count} (the plain policy and its floors)")]
+    UnknownFloor { index: usize, count: usize },
 }
 
 #[cfg(test)]

@@ -99,8 +99,9 @@ struct ModelView<'a> {
     actions: &'a [String],
     budget_grid: &'a [f64],
     budget_max: f64,
-    /// The price floors a decision can follow ([0] without --floors).
-    price_floors: Vec<f64>,
+    /// Models with price floors only: the floors a decision can follow.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    price_floors: Option<Vec<f64>>,
     algorithm: Algorithm,
     gamma: f64,
     gamma_c: f64,
@@ -137,7 +138,7 @@ impl<'a> ModelView<'a> {
             actions: policy.action_names(),
             budget_grid: policy.grid(),
             budget_max: policy.budget_max(),
-            price_floors: policy.floors(),
+            price_floors: (!policy.floored().is_empty()).then(|| policy.floors()),
             algorithm: policy.algorithm(),
             gamma: info.params.gamma,
             gamma_c: info.params.gamma_c,

@@ -62,6 +62,10 @@ pub struct EpisodeView {
     pub created_at: SystemTime,
     #[serde(serialize_with = "as_rfc3339")]
     pub last_used_at: SystemTime,
+    /// Models with price floors only: the floor the first step picked,
+    /// which every later step follows.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor: Option<f64>,
 }
 
 fn as_str<S: Serializer>(v: &Arc<str>, s: S) -> Result<S::Ok, S::Error> {
@@ -84,7 +88,7 @@ pub struct Acted {
 }
 
 impl Acted {
-    /// How many fields [`Acted::serialize_fields`] writes.
+    /// How many fields [`Acted::serialize_fields`] writes, at most.
     pub const FIELDS: usize = 2 + Decision::FIELDS;
 
     /// Writes `budget`, `step` and the decision's fields into a struct being
@@ -119,8 +123,10 @@ struct Episode {
     gone: bool,
     /// The last act and its state, to answer a retry of its step.
     last: Option<(Vec<f64>, Arc<Acted>)>,
-    /// The policy variant (price floor) its first step picked.
+    /// The policy variant (price floor) its first step picked, and that
+    /// floor (models with floors only).
     floor: Option<usize>,
+    last_floor: Option<f64>,
 }
 
 impl Episode {
@@ -141,6 +147,7 @@ impl Episode {
         let decision = decide(self.budget, self.seed, self.step, self.floor)?;
         // The first decision picks the price-floor variant; the episode keeps it.
         self.floor = Some(decision.variant);
+        self.last_floor = decision.floor;
         let acted = Arc::new(Acted {
             budget: self.budget,
             step: self.step,
@@ -188,6 +195,7 @@ impl Episode {
             model_version: self.model_version.clone(),
             created_at: self.created_at,
             last_used_at: self.last_used_at,
+            floor: self.last_floor,
         }
     }
 }
@@ -267,6 +275,7 @@ impl EpisodeStore {
             gone: false,
             last: None,
             floor: None,
+            last_floor: None,
         };
         loop {
             let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));

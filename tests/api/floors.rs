@@ -13,6 +13,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 
 use crate::helpers::{spawn_app, spawn_app_with_model};
+use crate::openapi::spec;
 
 /// BFTQ with floors 1 and 3 on a small batch of the paper's world.
 fn floored_model() -> &'static Model {
@@ -124,7 +125,7 @@ async fn a_stateless_act_follows_the_floor_it_is_given() {
 async fn a_model_without_floors_answers_without_one() {
     let app = spawn_app().await;
     let info = app.get("/v1/model").await;
-    assert_eq!(info.body["price_floors"], json!([0.0]));
+    assert!(info.body.get("price_floors").is_none(), "{}", info.body);
     let plain = app
         .post("/v1/act", &json!({ "state": [0.0, 0.0], "budget": 0.2, "seed": 3 }))
         .await;
@@ -140,5 +141,33 @@ async fn a_model_without_floors_answers_without_one() {
     app.post("/v1/act", &json!({ "state": [0.0, 0.0], "budget": 0.2, "floor": 1 }))
         .await
         .assert_invalid("floor");
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_floored_models_answers_match_the_spec() {
+    let app = spawn_app_with_model(floored_model().clone(), Settings::default()).await;
+    let s = spec();
+    s.check("GET", "/v1/model", &app.get("/v1/model").await);
+    let id = app.create_episode(0.1, Some(4)).await;
+    let path = format!("/v1/episodes/{id}");
+    s.check("GET", "/v1/episodes/{id}", &app.get(&path).await);
+    let first = app.act(&id, &[0.0, 0.0], Some(0)).await;
+    s.check("POST", "/v1/episodes/{id}/act", &first);
+    // A retry answers the same decision, floor included.
+    assert_eq!(app.act(&id, &[0.0, 0.0], Some(0)).await.body, first.body);
+    let second = app.act(&id, &[0.2, 0.1], Some(1)).await;
+    s.check("POST", "/v1/episodes/{id}/act", &second);
+    assert_eq!(second.body["floor"], first.body["floor"]);
+    let episode = app.get(&path).await;
+    s.check("GET", "/v1/episodes/{id}", &episode);
+    assert_eq!(episode.body["floor"], first.body["floor"], "{}", episode.body);
+    for body in [
+        json!({ "state": [0.0, 0.0], "budget": 0.3, "seed": 1 }),
+        json!({ "state": [0.0, 0.0], "budget": 0.3, "floor": 3 }),
+        json!({ "state": [0.0, 0.0], "budget": 0.3, "floor": 7 }),
+    ] {
+        s.check("POST", "/v1/act", &app.post("/v1/act", &body).await);
+    }
     app.stop().await;
 }
