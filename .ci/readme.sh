@@ -65,8 +65,9 @@ echo "shipped: $want"
 echo "--- experiments and the optimum, small"
 bftq optimum --spacing 0.5 --budgets 0,0.1,0.3 --episodes 500
 bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacing 0.5 --out "$work/results" > /dev/null
+bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacing 0 --floors 1,2 --out "$work/results-floors" > /dev/null
 bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
-ls "$work/results/fig6" "$work/results/fig8"
+ls "$work/results/fig6" "$work/results/fig8" "$work/results-floors/fig6"
 
 echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (README, Quality)"
 # The debug build that `cargo test` already made: no release build of the

@@ -113,13 +113,14 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
     if !a.quiet {
         let r = &model.info.report;
         let (reg, pred, solve) = r.split();
+        let floors_s: f64 = r.floored.iter().map(|f| f.total_s).sum();
         eprintln!(
             "{}: {} model, {} iterations{}, {:.2} s (regression {:.2} s, prediction {:.2} s, hull+SOLVE {:.2} s, π/b fit {:.2} s)",
             a.out.display(),
             model.info.params.algo,
             r.iterations.len(),
             if r.converged { " (converged)" } else { "" },
-            r.total_s,
+            r.total_s - floors_s,
             reg,
             pred,
             solve,
@@ -133,6 +134,9 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
                 if f.converged { " (converged)" } else { "" },
                 f.total_s
             );
+        }
+        if !r.floored.is_empty() {
+            eprintln!("  {:.2} s in all", r.total_s);
         }
     }
     Ok(())
