@@ -154,3 +154,89 @@ pub fn evaluate(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::Step;
+    use crate::fitted_q::tests::{gamble_batch, one_hot, policy_of};
+    use crate::params::{BudgetMode, TrainParams};
+    use crate::regressor::{ForestParams, RegressorKind};
+
+    /// The gamble of `gamble_batch` as a simulator: from s0, `a1` reaches
+    /// s1 or s2 with probability 1/2; there `a1` earns 1 (s1) or 0.1 (s2)
+    /// for cost 0.1 and ends; `a0` ends for nothing.
+    struct Gamble;
+
+    impl Env for Gamble {
+        fn state_dim(&self) -> usize {
+            3
+        }
+        fn n_actions(&self) -> usize {
+            2
+        }
+        fn action_names(&self) -> Vec<String> {
+            vec!["stop".into(), "go".into()]
+        }
+        fn start(&self) -> Vec<f64> {
+            one_hot(0, 3)
+        }
+        fn step(&self, state: &[f64], action: usize, rng: &mut Rng) -> Step {
+            let at = state.iter().position(|&x| x == 1.0).unwrap_or(0);
+            let end = |reward, cost| Step {
+                next_state: one_hot(0, 3),
+                reward,
+                cost,
+                done: true,
+            };
+            match (at, action) {
+                (_, 0) => end(0.0, 0.0),
+                (0, _) => Step {
+                    next_state: one_hot(if rng.uniform() < 0.5 { 1 } else { 2 }, 3),
+                    reward: 0.0,
+                    cost: 0.0,
+                    done: false,
+                },
+                (1, _) => end(1.0, 0.1),
+                _ => end(0.1, 0.1),
+            }
+        }
+        fn horizon(&self) -> usize {
+            3
+        }
+        fn sample_state(&self, rng: &mut Rng) -> Vec<f64> {
+            one_hot(rng.below(3), 3)
+        }
+    }
+
+    #[test]
+    fn episodes_keep_the_floor_their_first_step_picked() {
+        // At β = 0.05 the plain policy earns 0.275 (it spends in both
+        // outcomes); floor 2 keeps the budget for s1 and earns 0.5 for the
+        // same cost 0.05, but only if every step after the first follows it.
+        let params = |floors| TrainParams {
+            floors,
+            gamma: 1.0,
+            budget_max: 0.2,
+            tolerance: 1e-12,
+            budget_mode: BudgetMode::Axis,
+            regressor: ForestParams {
+                kind: RegressorKind::Tree,
+                trees: 1,
+                min_leaf: 1,
+                max_depth: 0,
+                candidates: 0,
+            },
+            ..TrainParams::default()
+        };
+        for (floors, want) in [(vec![], 0.275), (vec![2.0], 0.5)] {
+            let policy = policy_of(&gamble_batch(), params(floors));
+            for mode in [Mode::Fitted, Mode::Hull] {
+                let r = &evaluate(&policy, &Gamble, &[0.05], 8000, mode, 3).expect("plays")[0];
+                // 8,000 episodes: within two 95% half-widths (4 standard errors).
+                assert!((r.reward_mean - want).abs() < 2.0 * r.reward_ci95, "{mode:?} {r:?}");
+                assert!((r.cost_mean - 0.05).abs() < 2.0 * r.cost_ci95, "{mode:?} {r:?}");
+            }
+        }
+    }
+}
