@@ -144,15 +144,10 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
 
 fn act_cmd(a: ActArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
-    let floor = match a.floor {
-        None => None,
-        Some(f) => Some(model.policy.floor_index(f).with_context(|| {
-            format!(
-                "--floor {f}: not a price floor of this model (its floors: {:?})",
-                model.policy.floors()
-            )
-        })?),
-    };
+    let floor = a
+        .floor
+        .map(|f| model.policy.floor_index(f).with_context(|| format!("--floor {f}")))
+        .transpose()?;
     let d = model
         .policy
         .decide(&a.state, a.budget, floor, a.mode, &mut Rng::new(a.seed))?;

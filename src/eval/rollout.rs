@@ -159,9 +159,8 @@ pub fn evaluate(
 mod tests {
     use super::*;
     use crate::env::Step;
-    use crate::fitted_q::tests::{gamble_batch, one_hot, policy_of};
+    use crate::fitted_q::tests::{exact_params, gamble_batch, one_hot, policy_of};
     use crate::params::{BudgetMode, TrainParams};
-    use crate::regressor::{ForestParams, RegressorKind};
 
     /// The gamble of `gamble_batch` as a simulator: from s0, `a1` reaches
     /// s1 or s2 with probability 1/2; there `a1` earns 1 (s1) or 0.1 (s2)
@@ -216,18 +215,7 @@ mod tests {
         // same cost 0.05, but only if every step after the first follows it.
         let params = |floors| TrainParams {
             floors,
-            gamma: 1.0,
-            budget_max: 0.2,
-            tolerance: 1e-12,
-            budget_mode: BudgetMode::Axis,
-            regressor: ForestParams {
-                kind: RegressorKind::Tree,
-                trees: 1,
-                min_leaf: 1,
-                max_depth: 0,
-                candidates: 0,
-            },
-            ..TrainParams::default()
+            ..exact_params(0.2, BudgetMode::Axis)
         };
         for (floors, want) in [(vec![], 0.275), (vec![2.0], 0.5)] {
             let policy = policy_of(&gamble_batch(), params(floors));

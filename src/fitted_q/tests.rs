@@ -11,7 +11,7 @@ pub(crate) fn one_hot(i: usize, d: usize) -> Vec<f64> {
     (0..d).map(|j| if i == j { 1.0 } else { 0.0 }).collect()
 }
 
-fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
+pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
     TrainParams {
         budget_max,
         gamma: 1.0,
@@ -50,27 +50,14 @@ pub(crate) fn fig1_batch() -> Batch {
 /// Fig. 3 (§4.1): s0 -a0-> s1 (0, 0); s0 -a1-> s2 (2, 1); from s1, a0 ends
 /// with (10, 2) and a1 with (5, 5); from s2, a0 ends with (9, 2), a1 with (0, 0).
 pub(crate) fn fig3_batch() -> Batch {
-    let s = |i| one_hot(i, 3);
-    let mut b = Batch::new(3, 2);
-    let rows = [
+    three_state_batch(&[
         (0, 0, 0.0, 0.0, 1, false),
         (0, 1, 2.0, 1.0, 2, false),
         (1, 0, 10.0, 2.0, 0, true),
         (1, 1, 5.0, 5.0, 0, true),
         (2, 0, 9.0, 2.0, 0, true),
         (2, 1, 0.0, 0.0, 0, true),
-    ];
-    for (from, a, r, c, to, done) in rows {
-        b.push(Transition {
-            state: &s(from),
-            action: a,
-            reward: r,
-            cost: c,
-            next_state: &s(to),
-            done,
-        });
-    }
-    b
+    ])
 }
 
 pub(crate) fn policy_of(batch: &Batch, params: TrainParams) -> BudgetedPolicy {
@@ -147,9 +134,7 @@ fn fig3_passes_the_right_budget_down() {
 /// 0.1 (10 per unit of cost), in s2 reward 0.1 for cost 0.1 (1 per unit).
 /// `a0` stops, for nothing, everywhere.
 pub(crate) fn gamble_batch() -> Batch {
-    let s = |i| one_hot(i, 3);
-    let mut b = Batch::new(3, 2);
-    let rows = [
+    three_state_batch(&[
         (0, 0, 0.0, 0.0, 0, true),
         (0, 1, 0.0, 0.0, 1, false),
         (0, 1, 0.0, 0.0, 2, false),
@@ -157,8 +142,15 @@ pub(crate) fn gamble_batch() -> Batch {
         (1, 1, 1.0, 0.1, 0, true),
         (2, 0, 0.0, 0.0, 0, true),
         (2, 1, 0.1, 0.1, 0, true),
-    ];
-    for (from, a, r, c, to, done) in rows {
+    ])
+}
+
+/// A batch over the one-hot states of 3 with 2 actions, from rows
+/// `(state, action, reward, cost, next state, done)`.
+fn three_state_batch(rows: &[(usize, usize, f64, f64, usize, bool)]) -> Batch {
+    let s = |i| one_hot(i, 3);
+    let mut b = Batch::new(3, 2);
+    for &(from, a, r, c, to, done) in rows {
         b.push(Transition {
             state: &s(from),
             action: a,

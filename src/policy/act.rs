@@ -83,9 +83,19 @@ impl BudgetedPolicy {
             .collect()
     }
 
-    /// The variant index of the price floor `floor` (exact), if the model has it.
-    pub fn floor_index(&self, floor: f64) -> Option<usize> {
-        self.floors().iter().position(|&f| f == floor)
+    /// The variant index of the price floor `floor` (exact), or
+    /// [`PolicyError::NotAFloor`] when the model has no such floor.
+    pub fn floor_index(&self, floor: f64) -> Result<usize, PolicyError> {
+        let floors = self.floors();
+        floors
+            .iter()
+            .position(|&f| f == floor)
+            .ok_or(PolicyError::NotAFloor { floor, floors })
+    }
+
+    /// The floor of variant `i` (an index of [`BudgetedPolicy::floors`]).
+    fn floor_of(&self, i: usize) -> f64 {
+        i.checked_sub(1).map_or(0.0, |v| self.floored[v].floor)
     }
 
     /// The price-floor variants.
@@ -192,7 +202,7 @@ impl BudgetedPolicy {
         if !self.floored.is_empty() {
             let i = floor.unwrap_or(d.variant);
             d.variant = i;
-            d.floor = Some(self.floors()[i]);
+            d.floor = Some(self.floor_of(i));
         }
         d.budget_clamped = clamped;
         Ok(d)
@@ -250,21 +260,16 @@ impl BudgetedPolicy {
             .map(|q| self.hull(&self.predict(q, state)).solve(beta))
             .collect();
         let feasible = |m: &Mixture| m.feasibility != Feasibility::Infeasible;
-        // Ties go to the lower floor (the plain policy first).
-        let best = if solved.iter().any(feasible) {
-            (0..solved.len())
-                .filter(|&i| feasible(&solved[i]))
-                .fold(None, |best: Option<usize>, i| match best {
-                    Some(b) if solved[b].q_r() >= solved[i].q_r() => Some(b),
-                    _ => Some(i),
-                })
-        } else {
-            (0..solved.len()).fold(None, |best: Option<usize>, i| match best {
-                Some(b) if solved[b].q_c() <= solved[i].q_c() => Some(b),
-                _ => Some(i),
-            })
-        };
-        let i = best.unwrap_or(0);
+        // A feasible mixture beats an infeasible one; then the most reward,
+        // or (none feasible) the least cost. Ties go to the lower floor.
+        let rank = |m: &Mixture| if feasible(m) { (1, m.q_r()) } else { (0, -m.q_c()) };
+        let i = (1..solved.len()).fold(0, |best, i| {
+            if rank(&solved[i]) > rank(&solved[best]) {
+                i
+            } else {
+                best
+            }
+        });
         let mut d = self.hull_decision(&solved[i], beta, Mode::Hull, rng);
         d.infeasible = !feasible(&solved[i]);
         d.variant = i;

@@ -151,7 +151,9 @@ impl From<PolicyError> for ApiError {
                 ApiError::invalid("state", Some(&format!("state[{index}]")), e.to_string())
             }
             PolicyError::Budget(_) => ApiError::invalid("budget", None, e.to_string()),
-            PolicyError::UnknownFloor { .. } => ApiError::invalid("floor", None, e.to_string()),
+            PolicyError::UnknownFloor { .. } | PolicyError::NotAFloor { .. } => {
+                ApiError::invalid("floor", None, e.to_string())
+            }
         }
     }
 }

@@ -55,17 +55,7 @@ async fn act_stateless(
 ) -> Result<extract::Json<ActResponse>, ApiError> {
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
-    let floor = match body.floor {
-        None => None,
-        Some(f) => Some(app.policy.floor_index(f).ok_or_else(|| {
-            let floors = app.policy.floors();
-            ApiError::invalid(
-                "floor",
-                None,
-                format!("{f} is not a price floor of this model (its floors: {floors:?})"),
-            )
-        })?),
-    };
+    let floor = body.floor.map(|f| app.policy.floor_index(f)).transpose()?;
     let mut rng = Rng::stream(seed, 0);
     let decision = app
         .policy
