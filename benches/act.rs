@@ -8,6 +8,8 @@
 //! of 20 passes over the states each: the machine is shared and noisy.
 #![allow(clippy::unwrap_used, reason = "a benchmark aborts on any error")]
 
+mod common;
+
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
@@ -19,11 +21,6 @@ use bftq::rng::Rng;
 
 const STATES: usize = 4096;
 const PASSES: usize = 20;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 /// Median ns per call of `f` over the inputs, `runs` times.
 fn time(runs: usize, inputs: &[([f64; 2], f64)], mut f: impl FnMut(&[f64; 2], f64)) -> f64 {
@@ -38,14 +35,11 @@ fn time(runs: usize, inputs: &[([f64; 2], f64)], mut f: impl FnMut(&[f64; 2], f6
             t.elapsed().as_nanos() as f64 / (PASSES * inputs.len()) as f64
         })
         .collect();
-    median(per_run)
+    common::median(per_run)
 }
 
 fn main() {
-    let runs: usize = std::env::var("BFTQ_BENCH_RUNS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(7);
+    let runs = common::runs(7);
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/paper-5x5.bftq");
     let model = Model::load(&path).unwrap();
     let policy = &model.policy;

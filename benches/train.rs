@@ -9,6 +9,8 @@
 //! (default 3): the machine is shared and noisy.
 #![allow(clippy::unwrap_used, reason = "a benchmark aborts on any error")]
 
+mod common;
+
 use std::process::Command;
 use std::time::Instant;
 
@@ -36,11 +38,6 @@ fn params(mode: BudgetMode) -> TrainParams {
         },
         ..TrainParams::default()
     }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn peak_rss_mib() -> f64 {
@@ -74,13 +71,13 @@ fn child(mode: BudgetMode, runs: usize) {
         model = Some(m);
     }
     let size = model.unwrap().to_bytes().unwrap().len() as f64 / (1 << 20) as f64;
-    let (t, s) = (median(total), median(solve));
+    let (t, s) = (common::median(total), common::median(solve));
     println!(
         "| {mode} | {t:.2} s | {:.2} s | {:.2} s | {s:.2} s ({:.1}%) | {:.2} s | {:.0} MiB | {size:.1} MiB |",
-        median(reg),
-        median(pred),
+        common::median(reg),
+        common::median(pred),
         100.0 * s / t,
-        median(pib),
+        common::median(pib),
         peak_rss_mib()
     );
 }
@@ -146,7 +143,7 @@ fn compare_with_smartcore(runs: usize) {
             t.elapsed().as_secs_f64()
         })
         .collect();
-    let (a, b) = (median(ours), median(theirs));
+    let (a, b) = (common::median(ours), common::median(theirs));
     println!(
         "\nOne Q-fit of the axis mode ({n} rows of action 0, {m} outputs: Q_r and Q_c at 21 budgets), 30 trees, min leaf 5:"
     );
@@ -158,10 +155,7 @@ fn compare_with_smartcore(runs: usize) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let runs: usize = std::env::var("BFTQ_BENCH_RUNS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(3);
+    let runs = common::runs(3);
     if let Some(i) = args.iter().position(|a| a == "--child") {
         let mode = match args.get(i + 1).map(String::as_str) {
             Some("feature") => BudgetMode::Feature,

@@ -23,6 +23,7 @@
 //! - [`optimum`]: the reference frontier of the 2-D world: the constrained-MDP LP on a lattice, checked by simulation.
 //! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
+//! - [`json`]: the JSON object writer of the act answers.
 
 /// `FromStr` and `Display` for a unit enum by its kebab-case names (the
 /// names the CLI flags, config files and JSON use).
@@ -37,9 +38,15 @@ macro_rules! kebab_enum_str {
                 }
             }
         }
+        impl $t {
+            /// The kebab-case name.
+            pub fn as_str(&self) -> &'static str {
+                match self { $(<$t>::$v => $s,)+ }
+            }
+        }
         impl std::fmt::Display for $t {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str(match self { $(<$t>::$v => $s,)+ })
+                f.write_str(self.as_str())
             }
         }
     };
@@ -53,6 +60,7 @@ pub mod eval;
 pub mod fitted_q;
 pub mod hash;
 pub mod hull;
+pub mod json;
 pub mod model;
 pub mod optimum;
 pub mod params;

@@ -73,7 +73,7 @@ fn by_cost_then_reward(a: &Point, b: &Point) -> Ordering {
 }
 
 /// True when `b` is on or below the segment from `a` to `c` (with a.q_c < b.q_c < c.q_c).
-fn not_above(a: &Point, b: &Point, c: &Point) -> bool {
+pub(super) fn not_above(a: &Point, b: &Point, c: &Point) -> bool {
     (b.q_c - a.q_c) * (c.q_r - a.q_r) - (b.q_r - a.q_r) * (c.q_c - a.q_c) >= 0.0
 }
 

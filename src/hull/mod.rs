@@ -11,6 +11,8 @@
 
 mod frontier;
 
+#[cfg(test)]
+use frontier::not_above;
 pub use frontier::{Feasibility, Hull, Mixture, Point};
 
 #[cfg(test)]

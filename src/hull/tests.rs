@@ -198,9 +198,14 @@ proptest! {
             prop_assert!(w[0].q_c < w[1].q_c && w[0].q_r < w[1].q_r);
         }
         for w in h.points().windows(3) {
+            // Each point strictly above the chord of its neighbours, by the
+            // builder's own (exact) test; the slopes, rounded apart, may tie
+            // where that test finds a point 1e-16 above the chord (points on
+            // one line at costs 0.1, 0.2 and 0.4).
+            prop_assert!(!not_above(&w[0], &w[1], &w[2]), "{:?}", w);
             let s1 = (w[1].q_r - w[0].q_r) / (w[1].q_c - w[0].q_c);
             let s2 = (w[2].q_r - w[1].q_r) / (w[2].q_c - w[1].q_c);
-            prop_assert!(s1 > s2);
+            prop_assert!(s1 >= s2 - 1e-9 * s1.abs().max(1.0), "slopes {} then {}", s1, s2);
         }
         match brute_force_best(&original, budget) {
             Some(best) => {

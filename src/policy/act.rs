@@ -302,7 +302,7 @@ impl BudgetedPolicy {
         probabilities: Vec<f64>,
         next_budgets: Vec<f64>,
         budget: f64,
-        mode: &str,
+        mode: &'static str,
     ) -> Decision {
         Decision {
             action,
@@ -315,7 +315,7 @@ impl BudgetedPolicy {
             infeasible: false,
             budget_clamped: false,
             budget_used: budget,
-            mode: mode.to_string(),
+            mode: mode.into(),
             floor: None,
             variant: 0,
         }
@@ -342,9 +342,13 @@ impl BudgetedPolicy {
         }
         let ends = m.ends();
         let end = ends[rng.categorical(&[ends[0].1, ends[1].1])].0;
-        let mut next = budgets_from_mass(&p, &mass, beta);
+        let mut next: Vec<f64> = p
+            .iter()
+            .zip(&mass)
+            .map(|(&p, &m)| budget_from_mass(p, m, beta))
+            .collect();
         next[end.action] = end.budget;
-        let mut d = self.decision(end.action, p, next, beta, &mode.to_string());
+        let mut d = self.decision(end.action, p, next, beta, mode.as_str());
         d.expected_reward = m.q_r();
         d.expected_cost = m.q_c();
         d
@@ -357,20 +361,28 @@ impl BudgetedPolicy {
         let n = self.n_actions();
         let width = PolicyTargets::width(n);
         let (j, w) = self.bracket(beta);
-        let mut out = vec![0.0; 2 * width];
-        pi_b.predict_pair(state, &self.grid, j, &mut out);
+        // On the stack for the usual few actions: an act makes no more
+        // allocations than its answer needs.
+        let mut stack = [0.0; 32];
+        let mut heap = Vec::new();
+        let out = if 2 * width <= stack.len() {
+            &mut stack[..2 * width]
+        } else {
+            heap.resize(2 * width, 0.0);
+            &mut heap[..]
+        };
+        pi_b.predict_pair(state, &self.grid, j, out);
         let (lo, hi) = out.split_at(width);
         let mix = |i: usize| ((1.0 - w) * lo[i] + w * hi[i]).max(0.0);
         let mut p: Vec<f64> = (0..n).map(mix).collect();
-        let mass: Vec<f64> = (n..2 * n).map(mix).collect();
         let total: f64 = p.iter().sum();
         if total > TINY {
             p.iter_mut().for_each(|x| *x /= total);
         } else {
             p.iter_mut().for_each(|x| *x = 1.0 / n as f64);
         }
-        let next: Vec<f64> = budgets_from_mass(&p, &mass, beta)
-            .into_iter()
+        let next: Vec<f64> = (0..n)
+            .map(|a| budget_from_mass(p[a], mix(n + a), beta))
             .map(|b| b.clamp(0.0, self.budget_max()))
             .collect();
         let (mut reward, mut cost, mut cheapest) = (0.0, 0.0, f64::INFINITY);
@@ -422,11 +434,8 @@ struct FittedMixture {
     cheapest: f64,
 }
 
-/// Budgets per action from probabilities and probability-weighted budgets;
-/// actions not played pass `current`.
-fn budgets_from_mass(p: &[f64], mass: &[f64], current: f64) -> Vec<f64> {
-    p.iter()
-        .zip(mass)
-        .map(|(&p, &m)| if p > TINY { m / p } else { current })
-        .collect()
+/// The budget an action passes on, from its probability and its
+/// probability-weighted budget: `current` when it is not played.
+fn budget_from_mass(p: f64, mass: f64, current: f64) -> f64 {
+    if p > TINY { mass / p } else { current }
 }

@@ -1,5 +1,7 @@
 //! What the policy answers (CONTRACTS §3, "decision").
 
+use std::borrow::Cow;
+
 use serde::ser::{SerializeStruct, Serializer};
 use serde::{Deserialize, Serialize};
 
@@ -30,7 +32,7 @@ pub struct Decision {
     /// The budget the decision was made for (after clamping).
     pub budget_used: f64,
     /// `fitted`, `hull` or `greedy` (FTQ).
-    pub mode: String,
+    pub mode: Cow<'static, str>,
     /// Models with price floors only: the floor of the variant that decided,
     /// which the episode keeps (the first step picks it; pass it back to a
     /// stateless act to continue the episode).
@@ -67,6 +69,27 @@ impl Decision {
         match self.floor {
             Some(floor) => s.serialize_field("floor", &floor),
             None => s.skip_field("floor"),
+        }
+    }
+}
+
+impl Decision {
+    /// Writes the same fields as [`Decision::serialize_fields`], as
+    /// `serde_json` would, into an object being written: the act answers.
+    pub fn write_fields(&self, o: &mut crate::json::Object<'_>) {
+        o.u64("action", self.action as u64);
+        o.str("action_name", &self.action_name);
+        o.f64s("probabilities", &self.probabilities);
+        o.f64s("next_budgets", &self.next_budgets);
+        o.f64("next_budget", self.next_budget);
+        o.f64("expected_reward", self.expected_reward);
+        o.f64("expected_cost", self.expected_cost);
+        o.bool("infeasible", self.infeasible);
+        o.bool("budget_clamped", self.budget_clamped);
+        o.f64("budget_used", self.budget_used);
+        o.str("mode", &self.mode);
+        if let Some(floor) = self.floor {
+            o.f64("floor", floor);
         }
     }
 }

@@ -132,6 +132,61 @@ fn a_decision_serializes_every_field_once_in_order() {
     assert!(json.ends_with("\"floor\":20.0}"), "{json}");
 }
 
+/// The act answers are written by hand (`Decision::write_fields`): the
+/// same bytes as serde_json gives from `Serialize`, for decisions of every
+/// kind (fitted, hull, infeasible, clamped, with and without a floor, FTQ's
+/// greedy ones) and for names that need escaping.
+#[test]
+fn decisions_are_written_by_hand_as_serde_json_writes_them() {
+    fn by_hand(d: &Decision) -> String {
+        let mut out = Vec::new();
+        let mut o = crate::json::Object::new(&mut out);
+        d.write_fields(&mut o);
+        o.end();
+        String::from_utf8(out).expect("utf-8")
+    }
+    let plain = policy_of(&fig1_batch(), exact(1.0));
+    let floored = policy_of(
+        &fig1_batch(),
+        TrainParams {
+            floors: vec![20.0],
+            ..exact(1.0)
+        },
+    );
+    let ftq = policy_of(
+        &fig1_batch(),
+        TrainParams {
+            algo: crate::params::Algorithm::Ftq,
+            lambda: 2.0,
+            ..exact(1.0)
+        },
+    );
+    let mut rng = Rng::new(5);
+    let mut written = 0;
+    for (p, floors) in [
+        (&plain, vec![None]),
+        (&floored, vec![None, Some(0), Some(1)]),
+        (&ftq, vec![None]),
+    ] {
+        for mode in [Mode::Fitted, Mode::Hull] {
+            for (s, budget) in [0.0, 0.5, 1.0]
+                .into_iter()
+                .flat_map(|s| [0.0, 0.05, 0.3, 0.5, 0.99, 2.0].map(|b| (s, b)))
+            {
+                for &floor in &floors {
+                    let mut d = p.decide(&[s], budget, floor, mode, &mut rng).expect("acts");
+                    assert_eq!(by_hand(&d), serde_json::to_string(&d).expect("serializes"));
+                    d.action_name = "a \"quoted\" name\n, déjà".into();
+                    d.expected_cost = f64::NAN;
+                    assert_eq!(by_hand(&d), serde_json::to_string(&d).expect("serializes"));
+                    written += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(written, 2 * 18 * (1 + 3 + 1));
+}
+
 /// The fitted mode predicts the Q-functions of the actions it plays only,
 /// and decides that SOLVE would find the budget feasible when one of the
 /// grid points it read costs at most β (else it predicts every action and

@@ -41,6 +41,29 @@ impl<T: Serialize> IntoResponse for Json<T> {
     }
 }
 
+/// An answer that writes its own JSON ([`crate::json::Object`]), the same
+/// bytes as its `Serialize` gives through [`Json`], for less: the act
+/// answers.
+pub(crate) trait WriteJson {
+    fn write_json(&self, out: &mut Vec<u8>);
+}
+
+/// A [`WriteJson`] answer.
+#[derive(Debug)]
+pub(crate) struct Written<T>(pub T);
+
+impl<T: WriteJson> IntoResponse for Written<T> {
+    fn into_response(self) -> Response {
+        let mut body = Vec::with_capacity(ANSWER_CAPACITY);
+        self.0.write_json(&mut body);
+        (
+            [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+            body,
+        )
+            .into_response()
+    }
+}
+
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
     type Rejection = ApiError;
 

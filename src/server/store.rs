@@ -21,6 +21,7 @@
 //! once (later calls get 404).
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, TryLockError};
 use std::time::{Duration, Instant, SystemTime};
@@ -98,6 +99,14 @@ impl Acted {
         s.serialize_field("step", &self.step)?;
         self.decision.serialize_fields(s)
     }
+
+    /// Writes the same fields as [`Acted::serialize_fields`] into an object
+    /// being written.
+    pub fn write_fields(&self, o: &mut crate::json::Object<'_>) {
+        o.f64("budget", self.budget);
+        o.u64("step", self.step);
+        self.decision.write_fields(o);
+    }
 }
 
 impl Serialize for Acted {
@@ -115,7 +124,10 @@ struct Episode {
     seed: u64,
     model_version: Arc<str>,
     created_at: SystemTime,
-    last_used_at: SystemTime,
+    /// When it was created and last used, by the monotonic clock: the
+    /// wall-clock time of the last use is `created_at` plus their
+    /// difference, so a use reads one clock, not two.
+    created: Instant,
     last_used: Instant,
     ended: bool,
     /// Removed from the store (expired or forgotten): an act that found the
@@ -136,7 +148,6 @@ impl Episode {
 
     fn touch(&mut self, now: Instant) {
         self.last_used = now;
-        self.last_used_at = SystemTime::now();
     }
 
     /// Decides the next step and moves the budget chain on.
@@ -155,7 +166,11 @@ impl Episode {
         });
         self.budget = acted.decision.next_budget;
         self.step += 1;
-        self.last = Some((state.to_vec(), Arc::clone(&acted)));
+        // The last state's buffer is reused: an act allocates no more than it must.
+        let mut kept = self.last.take().map(|(s, _)| s).unwrap_or_default();
+        kept.clear();
+        kept.extend_from_slice(state);
+        self.last = Some((kept, Arc::clone(&acted)));
         self.touch(now);
         Ok(acted)
     }
@@ -194,13 +209,41 @@ impl Episode {
             seed: self.seed,
             model_version: self.model_version.clone(),
             created_at: self.created_at,
-            last_used_at: self.last_used_at,
+            last_used_at: self
+                .created_at
+                .checked_add(self.last_used.saturating_duration_since(self.created))
+                .unwrap_or(self.created_at),
             floor: self.last_floor,
         }
     }
 }
 
-type Shard = Mutex<HashMap<EpisodeId, Arc<Mutex<Episode>>>>;
+type Shard = Mutex<HashMap<EpisodeId, Arc<Mutex<Episode>>, BuildHasherDefault<IdHasher>>>;
+
+/// The hash of an episode id: its high 64 bits. Ids are random bits drawn
+/// by the server (a client cannot choose which ids are stored), so their
+/// map needs no keyed hash; the low bits pick the shard, so within one
+/// shard they are alike and must not be the hash.
+#[derive(Debug, Default)]
+struct IdHasher(u64);
+
+impl Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write_u128(&mut self, bits: u128) {
+        self.0 = (bits >> 64) as u64;
+    }
+
+    /// Not what an [`EpisodeId`] hashes with (it writes one `u128`), but
+    /// correct for anything.
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = self.0.rotate_left(8) ^ u64::from(b);
+        }
+    }
+}
 
 /// Every episode of a server.
 #[derive(Debug)]
@@ -232,7 +275,7 @@ impl EpisodeStore {
     /// An empty store whose episodes run on the model `model_version`.
     pub fn new(config: StoreConfig, model_version: &str) -> Self {
         EpisodeStore {
-            shards: (0..SHARDS).map(|_| Mutex::new(HashMap::new())).collect(),
+            shards: (0..SHARDS).map(|_| Mutex::new(HashMap::default())).collect(),
             live: AtomicUsize::new(0),
             ended: AtomicUsize::new(0),
             config,
@@ -262,15 +305,15 @@ impl EpisodeStore {
         self.reserve()?;
         let mut rng = self.entropy.rng();
         let seed = seed.unwrap_or_else(|| rng.next_u64());
-        let now = SystemTime::now();
+        let (now, started) = (SystemTime::now(), Instant::now());
         let episode = Episode {
             budget: budget.get(),
             step: 0,
             seed,
             model_version: self.model_version.clone(),
             created_at: now,
-            last_used_at: now,
-            last_used: Instant::now(),
+            created: started,
+            last_used: started,
             ended: false,
             gone: false,
             last: None,

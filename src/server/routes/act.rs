@@ -47,12 +47,22 @@ impl Serialize for ActResponse {
     }
 }
 
+impl extract::WriteJson for ActResponse {
+    fn write_json(&self, out: &mut Vec<u8>) {
+        let mut o = crate::json::Object::new(out);
+        o.f64("budget", self.budget);
+        o.u64("seed", self.seed);
+        self.decision.write_fields(&mut o);
+        o.end();
+    }
+}
+
 /// A stateless act draws from stream 0 of its seed: the first step of an
 /// episode with that seed decides the same.
 async fn act_stateless(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<ActBody>,
-) -> Result<extract::Json<ActResponse>, ApiError> {
+) -> Result<extract::Written<ActResponse>, ApiError> {
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
     let floor = body.floor.map(|f| app.policy.floor_index(f)).transpose()?;
@@ -61,5 +71,26 @@ async fn act_stateless(
         .policy
         .decide(&body.state, budget, floor, app.settings.mode, &mut rng)?;
     app.metrics.decided(&decision);
-    Ok(extract::Json(ActResponse { budget, seed, decision }))
+    Ok(extract::Written(ActResponse { budget, seed, decision }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::server::extract::WriteJson;
+
+    #[test]
+    fn the_act_answer_is_written_as_serde_json_writes_it() {
+        let model = crate::server::embedded_model().expect("the default model");
+        for (state, budget, seed) in [([0.0, 0.0], 0.2, 0), ([3.5, 1.25], 0.0, 7), ([4.0, 4.0], 5.0, u64::MAX)] {
+            let decision = model
+                .policy
+                .act(&state, budget, crate::policy::Mode::Hull, &mut Rng::stream(seed, 0))
+                .expect("acts");
+            let answer = ActResponse { budget, seed, decision };
+            let mut out = Vec::new();
+            answer.write_json(&mut out);
+            assert_eq!(out, serde_json::to_vec(&answer).expect("serializes"));
+        }
+    }
 }

@@ -56,6 +56,15 @@ impl Serialize for ActResponse {
     }
 }
 
+impl extract::WriteJson for ActResponse {
+    fn write_json(&self, out: &mut Vec<u8>) {
+        let mut o = crate::json::Object::new(out);
+        o.hex128("episode_id", self.episode_id.bits());
+        self.acted.write_fields(&mut o);
+        o.end();
+    }
+}
+
 /// 201 with the episode (as `GET` shows it) and its `Location`.
 async fn episodes_create(
     State(app): State<AppState>,
@@ -76,7 +85,7 @@ async fn episodes_act(
     State(app): State<AppState>,
     id: EpisodeId,
     extract::Json(body): extract::Json<ActBody>,
-) -> Result<extract::Json<ActResponse>, ApiError> {
+) -> Result<extract::Written<ActResponse>, ApiError> {
     let policy = &app.policy;
     // A bad state is refused before it can touch the episode.
     policy.check(&body.state, 0.0)?;
@@ -89,7 +98,7 @@ async fn episodes_act(
             app.metrics.decided(&decision);
             Ok(decision)
         })?;
-    Ok(extract::Json(ActResponse { episode_id: id, acted }))
+    Ok(extract::Written(ActResponse { episode_id: id, acted }))
 }
 
 async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<extract::Json<EpisodeView>, ApiError> {
@@ -99,4 +108,29 @@ async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<extr
 async fn episodes_delete(State(app): State<AppState>, id: EpisodeId) -> Result<StatusCode, ApiError> {
     app.store.end(id)?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::server::extract::WriteJson;
+
+    #[test]
+    fn the_act_answer_is_written_as_serde_json_writes_it() {
+        let model = crate::server::embedded_model().expect("the default model");
+        let mut rng = Rng::new(2);
+        for (state, budget, step) in [([0.0, 0.0], 0.2, 0), ([3.5, 1.25], 0.0, 7), ([4.0, 4.0], 5.0, u64::MAX)] {
+            let decision = model
+                .policy
+                .act(&state, budget, crate::policy::Mode::Fitted, &mut rng)
+                .expect("acts");
+            let answer = ActResponse {
+                episode_id: EpisodeId::from_bits(u128::MAX / 3 * (step as u128 % 3)),
+                acted: Arc::new(Acted { budget, step, decision }),
+            };
+            let mut out = Vec::new();
+            answer.write_json(&mut out);
+            assert_eq!(out, serde_json::to_vec(&answer).expect("serializes"));
+        }
+    }
 }
