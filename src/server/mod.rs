@@ -35,7 +35,7 @@ pub use domain::{Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
 pub use state::{AppState, Shared};
-pub use store::{Acted, EpisodeStore, EpisodeView, StoreConfig};
+pub use store::{ActInput, Acted, EpisodeStore, EpisodeView, StoreConfig};
 
 use std::future::{Future, IntoFuture};
 use std::io::Write;

@@ -117,6 +117,28 @@ impl Serialize for Acted {
     }
 }
 
+/// What an act is decided from: the episode's budget, seed and step, and
+/// the price-floor variant (none at the first step, then the one the first
+/// decision named).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActInput {
+    pub budget: f64,
+    pub seed: u64,
+    pub step: u64,
+    pub floor: Option<usize>,
+    /// A retry of the last step: the same inputs again, so the same
+    /// decision (decisions depend only on the model, the seed and the
+    /// states), not a new one.
+    pub retry: bool,
+}
+
+/// The last act's inputs, to answer a retry of its step.
+#[derive(Debug)]
+struct Last {
+    state: Vec<f64>,
+    input: ActInput,
+}
+
 #[derive(Debug)]
 struct Episode {
     budget: f64,
@@ -133,8 +155,9 @@ struct Episode {
     /// Removed from the store (expired or forgotten): an act that found the
     /// entry just before must not use it.
     gone: bool,
-    /// The last act and its state, to answer a retry of its step.
-    last: Option<(Vec<f64>, Arc<Acted>)>,
+    /// The last act's state and inputs, to answer a retry of its step by
+    /// deciding it again: an episode keeps no decision.
+    last: Option<Last>,
     /// The policy variant (price floor) its first step picked, and that
     /// floor (models with floors only).
     floor: Option<usize>,
@@ -151,33 +174,43 @@ impl Episode {
     }
 
     /// Decides the next step and moves the budget chain on.
-    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Arc<Acted>, ApiError>
+    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Acted, ApiError>
     where
-        F: FnOnce(f64, u64, u64, Option<usize>) -> Result<Decision, ApiError>,
+        F: FnOnce(ActInput) -> Result<Decision, ApiError>,
     {
-        let decision = decide(self.budget, self.seed, self.step, self.floor)?;
+        let input = ActInput {
+            budget: self.budget,
+            seed: self.seed,
+            step: self.step,
+            floor: self.floor,
+            retry: false,
+        };
+        let decision = decide(input)?;
         // The first decision picks the price-floor variant; the episode keeps it.
         self.floor = Some(decision.variant);
         self.last_floor = decision.floor;
-        let acted = Arc::new(Acted {
-            budget: self.budget,
-            step: self.step,
-            decision,
-        });
-        self.budget = acted.decision.next_budget;
+        self.budget = decision.next_budget;
         self.step += 1;
         // The last state's buffer is reused: an act allocates no more than it must.
-        let mut kept = self.last.take().map(|(s, _)| s).unwrap_or_default();
+        let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
         kept.clear();
         kept.extend_from_slice(state);
-        self.last = Some((kept, Arc::clone(&acted)));
+        self.last = Some(Last { state: kept, input });
         self.touch(now);
-        Ok(acted)
+        Ok(Acted {
+            budget: input.budget,
+            step: input.step,
+            decision,
+        })
     }
 
-    /// An act for a `step` other than the next: the last act again if it is
-    /// a retry of it (same step, same state), else a conflict.
-    fn replay(&mut self, step: u64, state: &[f64], now: Instant) -> Result<Arc<Acted>, ApiError> {
+    /// An act for a `step` other than the next: the last act decided again
+    /// from its inputs if it is a retry of it (same step, same state), else
+    /// a conflict.
+    fn replay<F>(&mut self, step: u64, state: &[f64], now: Instant, decide: F) -> Result<Acted, ApiError>
+    where
+        F: FnOnce(ActInput) -> Result<Decision, ApiError>,
+    {
         let next = self.step;
         let conflict = |message: String| ApiError::StepConflict {
             expected: next,
@@ -185,12 +218,20 @@ impl Episode {
             message,
         };
         match &self.last {
-            Some((s, acted)) if acted.step == step && s == state => {
-                let acted = Arc::clone(acted);
+            Some(last) if last.input.step == step && last.state == state => {
+                let input = ActInput {
+                    retry: true,
+                    ..last.input
+                };
+                let decision = decide(input)?;
                 self.touch(now);
-                Ok(acted)
+                Ok(Acted {
+                    budget: input.budget,
+                    step,
+                    decision,
+                })
             }
-            Some((_, acted)) if acted.step == step => {
+            Some(last) if last.input.step == step => {
                 Err(conflict(format!("step {step} was already played with another state")))
             }
             _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
@@ -331,21 +372,21 @@ impl EpisodeStore {
         }
     }
 
-    /// Acts on episode `id` at `state`: `decide(budget, seed, step, floor)`
-    /// makes the decision, under the episode's lock (`floor`: none at the
-    /// first step, then the variant the first decision named). With `step`, the act must be the
-    /// next step, or a retry of the last one with the same state (which
-    /// returns the same act and changes nothing).
-    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Arc<Acted>, ApiError>
+    /// Acts on episode `id` at `state`: `decide` makes the decision from
+    /// its [`ActInput`], under the episode's lock. With `step`, the act must
+    /// be the next step, or a retry of the last one with the same state,
+    /// which `decide` is asked again with the same inputs (`retry` set) and
+    /// which changes nothing.
+    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, ApiError>
     where
-        F: FnOnce(f64, u64, u64, Option<usize>) -> Result<Decision, ApiError>,
+        F: FnOnce(ActInput) -> Result<Decision, ApiError>,
     {
         self.with_episode(id, |ep, now| {
             if ep.ended {
                 return Err(ApiError::EpisodeEnded(id));
             }
             match step {
-                Some(step) if step != ep.step => ep.replay(step, state, now),
+                Some(step) if step != ep.step => ep.replay(step, state, now, decide),
                 _ => ep.advance(state, now, decide),
             }
         })

@@ -1,7 +1,5 @@
 //! `/v1/episodes`: start, act on, read and end episodes.
 
-use std::sync::Arc;
-
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
@@ -44,7 +42,7 @@ struct ActBody {
 #[derive(Debug)]
 struct ActResponse {
     episode_id: EpisodeId,
-    acted: Arc<Acted>,
+    acted: Acted,
 }
 
 impl Serialize for ActResponse {
@@ -89,15 +87,15 @@ async fn episodes_act(
     let policy = &app.policy;
     // A bad state is refused before it can touch the episode.
     policy.check(&body.state, 0.0)?;
-    let acted = app
-        .store
-        .act(id, &body.state, body.step.map(|s| s.0), |budget, seed, step, floor| {
-            let mut rng = Rng::stream(seed, step);
-            let decision = policy.decide(&body.state, budget, floor, app.settings.mode, &mut rng)?;
-            // Here, not after: a retried step replays its decision without a new one.
+    let acted = app.store.act(id, &body.state, body.step.map(|s| s.0), |input| {
+        let mut rng = Rng::stream(input.seed, input.step);
+        let decision = policy.decide(&body.state, input.budget, input.floor, app.settings.mode, &mut rng)?;
+        // A retried step is the same decision again, not a new one.
+        if !input.retry {
             app.metrics.decided(&decision);
-            Ok(decision)
-        })?;
+        }
+        Ok(decision)
+    })?;
     Ok(extract::Written(ActResponse { episode_id: id, acted }))
 }
 
@@ -126,7 +124,7 @@ mod tests {
                 .expect("acts");
             let answer = ActResponse {
                 episode_id: EpisodeId::from_bits(u128::MAX / 3 * (step as u128 % 3)),
-                acted: Arc::new(Acted { budget, step, decision }),
+                acted: Acted { budget, step, decision },
             };
             let mut out = Vec::new();
             answer.write_json(&mut out);

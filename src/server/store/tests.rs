@@ -15,7 +15,8 @@ fn store(ttl_ms: u64, max: usize) -> EpisodeStore {
 }
 
 /// A decision passing on 90% of the budget; its action is the step mod 3.
-fn halve(budget: f64, _seed: u64, step: u64, _floor: Option<usize>) -> Result<Decision, ApiError> {
+fn halve(input: ActInput) -> Result<Decision, ApiError> {
+    let (budget, step) = (input.budget, input.step);
     Ok(Decision {
         action: (step % 3) as usize,
         action_name: "a".into(),
@@ -57,11 +58,11 @@ fn the_first_decision_names_the_floor_every_later_one_gets() {
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let mut seen = Vec::new();
     for _ in 0..3 {
-        s.act(id, &[0.0], None, |b, seed, step, floor| {
-            seen.push(floor);
+        s.act(id, &[0.0], None, |input| {
+            seen.push(input.floor);
             // The first decision picks variant 2; later ones follow theirs.
-            let mut d = halve(b, seed, step, floor)?;
-            d.variant = floor.unwrap_or(2);
+            let mut d = halve(input)?;
+            d.variant = input.floor.unwrap_or(2);
             Ok(d)
         })
         .unwrap();
@@ -74,14 +75,35 @@ fn a_retry_returns_the_same_act_and_changes_nothing() {
     let s = store(60_000, 10);
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let first = s.act(id, &[1.0, 2.0], Some(0), halve).unwrap();
+    s.act(id, &[1.0, 2.0], Some(1), halve).unwrap();
+    let before = s.get(id).unwrap();
+    let mut asked = Vec::new();
     let again = s
-        .act(id, &[1.0, 2.0], Some(0), |_, _, _, _| {
-            panic!("a retry must not decide again")
+        .act(id, &[1.0, 2.0], Some(1), |input| {
+            asked.push(input);
+            halve(input)
         })
         .unwrap();
-    assert_eq!(first, again);
-    assert_eq!(s.get(id).unwrap().step, 1);
-    let other_state = s.act(id, &[9.0, 2.0], Some(0), halve).unwrap_err();
+    // Decided again from the inputs of step 1 (the budget it had then), as
+    // a retry; the episode does not move on.
+    assert_eq!(asked.len(), 1);
+    assert_eq!(
+        (asked[0].step, asked[0].budget, asked[0].retry),
+        (1, first.decision.next_budget, true)
+    );
+    assert_eq!((again.step, again.budget), (1, first.decision.next_budget));
+    let after = s.get(id).unwrap();
+    assert_eq!(
+        (after.step, after.budget, after.floor),
+        (before.step, before.budget, before.floor)
+    );
+    assert_eq!(after.step, 2);
+    // Only the last step can be retried.
+    assert_eq!(
+        s.act(id, &[1.0, 2.0], Some(0), halve).unwrap_err().code(),
+        "step_conflict"
+    );
+    let other_state = s.act(id, &[9.0, 2.0], Some(1), halve).unwrap_err();
     assert_eq!(other_state.code(), "step_conflict");
 }
 
@@ -107,9 +129,7 @@ fn a_failed_decision_does_not_advance() {
     let s = store(60_000, 10);
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let e = s
-        .act(id, &[0.0], None, |_, _, _, _| {
-            Err(ApiError::invalid("state", None, "bad"))
-        })
+        .act(id, &[0.0], None, |_| Err(ApiError::invalid("state", None, "bad")))
         .unwrap_err();
     assert_eq!(e.code(), "invalid_value");
     assert_eq!(s.get(id).unwrap().step, 0);
@@ -129,7 +149,7 @@ fn parallel_acts_are_serialized() {
             })
         })
         .collect();
-    let mut acts: Vec<Arc<Acted>> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
+    let mut acts: Vec<Acted> = handles.into_iter().flat_map(|h| h.join().unwrap()).collect();
     acts.sort_by_key(|a| a.step);
     assert_eq!(
         acts.iter().map(|a| a.step).collect::<Vec<_>>(),
