@@ -132,11 +132,13 @@ pub struct ActInput {
     pub retry: bool,
 }
 
-/// The last act's inputs, to answer a retry of its step.
+/// What a retry of the last step needs besides the episode: the state it
+/// was played at and the budget it was decided with. (Its step is the one
+/// before the episode's; its floor the episode's, but none at step 0.)
 #[derive(Debug)]
 struct Last {
     state: Vec<f64>,
-    input: ActInput,
+    budget: f64,
 }
 
 #[derive(Debug)]
@@ -195,7 +197,10 @@ impl Episode {
         let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
         kept.clear();
         kept.extend_from_slice(state);
-        self.last = Some(Last { state: kept, input });
+        self.last = Some(Last {
+            state: kept,
+            budget: input.budget,
+        });
         self.touch(now);
         Ok(Acted {
             budget: input.budget,
@@ -217,11 +222,18 @@ impl Episode {
             found: step,
             message,
         };
+        // The step of the last act, if any.
+        let last_step = next.checked_sub(1).filter(|_| self.last.is_some());
         match &self.last {
-            Some(last) if last.input.step == step && last.state == state => {
+            Some(last) if last_step == Some(step) && last.state == state => {
                 let input = ActInput {
+                    budget: last.budget,
+                    seed: self.seed,
+                    step,
+                    // The first step decides without a floor and picks the
+                    // one every later step follows.
+                    floor: self.floor.filter(|_| step > 0),
                     retry: true,
-                    ..last.input
                 };
                 let decision = decide(input)?;
                 self.touch(now);
@@ -231,7 +243,7 @@ impl Episode {
                     decision,
                 })
             }
-            Some(last) if last.input.step == step => {
+            Some(_) if last_step == Some(step) => {
                 Err(conflict(format!("step {step} was already played with another state")))
             }
             _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),

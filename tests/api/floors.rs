@@ -159,6 +159,8 @@ async fn a_floored_models_answers_match_the_spec() {
     let second = app.act(&id, &[0.2, 0.1], Some(1)).await;
     s.check("POST", "/v1/episodes/{id}/act", &second);
     assert_eq!(second.body["floor"], first.body["floor"]);
+    // A retry after the first step follows the floor the first one picked.
+    assert_eq!(app.act(&id, &[0.2, 0.1], Some(1)).await.body, second.body);
     let episode = app.get(&path).await;
     s.check("GET", "/v1/episodes/{id}", &episode);
     assert_eq!(episode.body["floor"], first.body["floor"], "{}", episode.body);
