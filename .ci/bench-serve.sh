@@ -4,7 +4,7 @@
 # connections on loopback; every endpoint is measured against the same server
 # in the same run, so that their ratio means something on a noisy machine.
 #
-#   bash .ci/bench-serve.sh                 3 rounds of 10 s per endpoint, then memory
+#   bash .ci/bench-serve.sh                 5 rounds of 8 s per endpoint, then memory
 #   ROUNDS=1 DURATION=3 bash .ci/bench-serve.sh     a quick look
 #   BFTQ_BIN=/path/to/bftq bash .ci/bench-serve.sh  another binary (default:
 #                                           cargo build --release, target/release/bftq)
@@ -46,9 +46,9 @@ ROOT=$PWD
 OUT=$ROOT/target/bench-serve
 mkdir -p "$OUT"
 
-ROUNDS=${ROUNDS:-3}
+ROUNDS=${ROUNDS:-5}
 MAX_ROUNDS=${MAX_ROUNDS:-$((ROUNDS * 3))}
-DURATION=${DURATION:-10}
+DURATION=${DURATION:-8}
 CONNS=${CONNS:-64}
 # A negative NICE (e.g. -10) gives the server and wrk priority over other
 # work on the machine, which then waits while they run.

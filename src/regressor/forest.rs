@@ -113,25 +113,36 @@ impl Forest {
         // memory reads of different trees overlap instead of waiting on each
         // other (one row alone is latency-bound); the leaves are then added
         // in tree order, which keeps the sums bit-identical to
-        // `predict_chunk`'s.
+        // `predict_chunk`'s. A tree whose walk has ended leaves the lanes at
+        // once (the last walking one takes its place), so that a pass steps
+        // only trees still walking: trees of one forest end at depths from 5
+        // to 20, and checking the ended ones cost a third of an act.
         const LANES: usize = 16;
-        let mut at = [Ok(0usize); LANES];
+        let (mut at, mut lanes) = ([0usize; LANES], [0usize; LANES]);
         for trees in self.trees.chunks(LANES) {
-            let at = &mut at[..trees.len()];
-            at.iter_mut().for_each(|a| *a = Ok(0));
-            let mut walking = true;
-            while walking {
-                walking = false;
-                for (t, a) in trees.iter().zip(at.iter_mut()) {
-                    if let Ok(i) = *a {
-                        *a = t.step(i, x);
-                        walking = true;
+            let n = trees.len();
+            at[..n].fill(0);
+            lanes[..n].iter_mut().enumerate().for_each(|(k, l)| *l = k);
+            let mut walking = n;
+            while walking > 0 {
+                let mut k = 0;
+                while k < walking {
+                    let t = lanes[k];
+                    match trees[t].step(at[t], x) {
+                        Ok(child) => {
+                            at[t] = child;
+                            k += 1;
+                        }
+                        // At a leaf: where its outputs start.
+                        Err(leaf) => {
+                            at[t] = leaf;
+                            walking -= 1;
+                            lanes[k] = lanes[walking];
+                        }
                     }
                 }
             }
-            // Every walk ended at a leaf: `Err` holds where its outputs start.
-            for (t, a) in trees.iter().zip(at.iter()) {
-                let (Ok(leaf) | Err(leaf)) = *a;
+            for (t, &leaf) in trees.iter().zip(&at[..n]) {
                 let v = t.values_at(leaf + offset, out.len());
                 out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
             }
