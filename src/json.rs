@@ -113,32 +113,38 @@ mod tests {
 
     #[test]
     fn values_are_written_as_serde_json_writes_them() {
-        let floats = [
-            0.0,
-            -0.0,
-            1.0,
-            0.1,
-            1e-7,
-            1.5e300,
-            -2.25,
-            f64::MIN_POSITIVE,
-            f64::NAN,
-            f64::INFINITY,
-        ];
+        #[derive(serde::Serialize)]
+        struct Fields {
+            floats: [f64; 10],
+            nan: f64,
+            max: u64,
+            yes: bool,
+            name: &'static str,
+        }
+        let expected = Fields {
+            floats: [
+                0.0,
+                -0.0,
+                1.0,
+                0.1,
+                1e-7,
+                1.5e300,
+                -2.25,
+                f64::MIN_POSITIVE,
+                f64::NAN,
+                f64::INFINITY,
+            ],
+            nan: f64::NAN,
+            max: u64::MAX,
+            yes: true,
+            name: "a \"quoted\" \\ name\n\u{1}é",
+        };
         let text = written(|o| {
-            // In key order: serde_json's `json!` sorts its keys.
-            o.f64s("floats", &floats);
-            o.u64("max", u64::MAX);
-            o.str("name", "a \"quoted\" \\ name\n\u{1}é");
-            o.f64("nan", f64::NAN);
-            o.bool("yes", true);
-        });
-        let expected = serde_json::json!({
-            "floats": floats,
-            "nan": f64::NAN,
-            "max": u64::MAX,
-            "yes": true,
-            "name": "a \"quoted\" \\ name\n\u{1}é",
+            o.f64s("floats", &expected.floats);
+            o.f64("nan", expected.nan);
+            o.u64("max", expected.max);
+            o.bool("yes", expected.yes);
+            o.str("name", expected.name);
         });
         assert_eq!(text, serde_json::to_string(&expected).unwrap_or_default());
         assert_eq!(written(|_| {}), "{}");

@@ -274,8 +274,10 @@ impl Episode {
 type Shard = Mutex<HashMap<EpisodeId, Arc<Mutex<Episode>>, BuildHasherDefault<IdHasher>>>;
 
 /// The hash of an episode id: its high 64 bits. Ids are random bits drawn
-/// by the server (a client cannot choose which ids are stored), so their
-/// map needs no keyed hash; the low bits pick the shard, so within one
+/// by the server: a client gets the ids it is given and can only keep some
+/// and end others, and a cluster of ids colliding in one shard's table
+/// would have to match the shard's 6 bits and the table's bucket bits, so
+/// their map needs no keyed hash. The low bits pick the shard, so within one
 /// shard they are alike and must not be the hash.
 #[derive(Debug, Default)]
 struct IdHasher(u64);

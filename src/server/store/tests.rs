@@ -75,6 +75,17 @@ fn a_retry_returns_the_same_act_and_changes_nothing() {
     let s = store(60_000, 10);
     let id = s.start(budget(1.0), None).unwrap().episode_id;
     let first = s.act(id, &[1.0, 2.0], Some(0), halve).unwrap();
+    // A retry of step 0 decides without a floor, as step 0 did.
+    let retried = s
+        .act(id, &[1.0, 2.0], Some(0), |input| {
+            assert_eq!(
+                (input.step, input.budget, input.floor, input.retry),
+                (0, 1.0, None, true)
+            );
+            halve(input)
+        })
+        .unwrap();
+    assert_eq!(retried, first);
     s.act(id, &[1.0, 2.0], Some(1), halve).unwrap();
     let before = s.get(id).unwrap();
     let mut asked = Vec::new();
@@ -87,9 +98,10 @@ fn a_retry_returns_the_same_act_and_changes_nothing() {
     // Decided again from the inputs of step 1 (the budget it had then), as
     // a retry; the episode does not move on.
     assert_eq!(asked.len(), 1);
+    // Its floor is the one step 0 picked (`halve` picks variant 0).
     assert_eq!(
-        (asked[0].step, asked[0].budget, asked[0].retry),
-        (1, first.decision.next_budget, true)
+        (asked[0].step, asked[0].budget, asked[0].floor, asked[0].retry),
+        (1, first.decision.next_budget, Some(0), true)
     );
     assert_eq!((again.step, again.budget), (1, first.decision.next_budget));
     let after = s.get(id).unwrap();
