@@ -361,8 +361,8 @@ impl BudgetedPolicy {
         let n = self.n_actions();
         let width = PolicyTargets::width(n);
         let (j, w) = self.bracket(beta);
-        // On the stack for the usual few actions: an act makes no more
-        // allocations than its answer needs.
+        // On the stack for up to 8 actions: π and b are read without an
+        // allocation.
         let mut stack = [0.0; 32];
         let mut heap = Vec::new();
         let out = if 2 * width <= stack.len() {

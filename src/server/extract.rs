@@ -31,19 +31,24 @@ impl<T: Serialize> IntoResponse for Json<T> {
     fn into_response(self) -> Response {
         let mut body = Vec::with_capacity(ANSWER_CAPACITY);
         match serde_json::to_writer(&mut body, &self.0) {
-            Ok(()) => (
-                [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
-                body,
-            )
-                .into_response(),
+            Ok(()) => json_answer(body),
             Err(e) => ApiError::Internal(format!("cannot write the answer: {e}")).into_response(),
         }
     }
 }
 
-/// An answer that writes its own JSON ([`crate::json::Object`]), the same
-/// bytes as its `Serialize` gives through [`Json`], for less: the act
-/// answers.
+/// A 200 with a JSON body.
+fn json_answer(body: Vec<u8>) -> Response {
+    (
+        [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
+        body,
+    )
+        .into_response()
+}
+
+/// An answer that writes its own JSON ([`crate::json::Object`]): the act
+/// answers, for less than serde costs. Each one's tests check its bytes
+/// against what serde_json writes from the same fields.
 pub(crate) trait WriteJson {
     fn write_json(&self, out: &mut Vec<u8>);
 }
@@ -56,11 +61,7 @@ impl<T: WriteJson> IntoResponse for Written<T> {
     fn into_response(self) -> Response {
         let mut body = Vec::with_capacity(ANSWER_CAPACITY);
         self.0.write_json(&mut body);
-        (
-            [(header::CONTENT_TYPE, HeaderValue::from_static("application/json"))],
-            body,
-        )
-            .into_response()
+        json_answer(body)
     }
 }
 

@@ -5,7 +5,7 @@
 //! - a fixed set of shards, each a `Mutex<HashMap>` from id to episode, held
 //!   only to find, insert or remove an entry;
 //! - one `Mutex` per episode, held for the whole of an act (the policy call
-//!   included, tens of µs), so acts on one episode are serialized while acts
+//!   included, a few µs), so acts on one episode are serialized while acts
 //!   on different episodes never wait for each other;
 //! - never two at once, except that the sweeper, holding a shard, *tries* an
 //!   episode's lock and skips it if busy (a busy episode is in use, not idle),
@@ -193,7 +193,7 @@ impl Episode {
         self.last_floor = decision.floor;
         self.budget = decision.next_budget;
         self.step += 1;
-        // The last state's buffer is reused: an act allocates no more than it must.
+        // The last state's buffer is reused: no allocation per act.
         let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
         kept.clear();
         kept.extend_from_slice(state);
@@ -222,10 +222,10 @@ impl Episode {
             found: step,
             message,
         };
-        // The step of the last act, if any.
-        let last_step = next.checked_sub(1).filter(|_| self.last.is_some());
+        // The last act, when there is one, is step `next - 1`.
+        let retried = step.checked_add(1) == Some(next);
         match &self.last {
-            Some(last) if last_step == Some(step) && last.state == state => {
+            Some(last) if retried && last.state == state => {
                 let input = ActInput {
                     budget: last.budget,
                     seed: self.seed,
@@ -243,9 +243,7 @@ impl Episode {
                     decision,
                 })
             }
-            Some(_) if last_step == Some(step) => {
-                Err(conflict(format!("step {step} was already played with another state")))
-            }
+            Some(_) if retried => Err(conflict(format!("step {step} was already played with another state"))),
             _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
             _ => Err(conflict(format!(
                 "step {step} is stale: the next step is {next}, and only the last one can be retried"

@@ -1,8 +1,7 @@
 //! `POST /v1/act`: one decision, no episode.
 
 use axum::extract::State;
-use serde::ser::{SerializeStruct, Serializer};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use super::Route;
 use crate::policy::Decision;
@@ -37,16 +36,6 @@ struct ActResponse {
     decision: Decision,
 }
 
-impl Serialize for ActResponse {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("ActResponse", 2 + Decision::FIELDS)?;
-        s.serialize_field("budget", &self.budget)?;
-        s.serialize_field("seed", &self.seed)?;
-        self.decision.serialize_fields(&mut s)?;
-        s.end()
-    }
-}
-
 impl extract::WriteJson for ActResponse {
     fn write_json(&self, out: &mut Vec<u8>) {
         let mut o = crate::json::Object::new(out);
@@ -76,8 +65,22 @@ async fn act_stateless(
 
 #[cfg(test)]
 mod tests {
+    use serde::ser::{Serialize, SerializeStruct, Serializer};
+
     use super::*;
     use crate::server::extract::WriteJson;
+
+    /// The reference the written answer is checked against: what serde
+    /// writes from the answer's fields, in the order the spec lists them.
+    impl Serialize for ActResponse {
+        fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+            let mut s = serializer.serialize_struct("ActResponse", 2 + Decision::FIELDS)?;
+            s.serialize_field("budget", &self.budget)?;
+            s.serialize_field("seed", &self.seed)?;
+            self.decision.serialize_fields(&mut s)?;
+            s.end()
+        }
+    }
 
     #[test]
     fn the_act_answer_is_written_as_serde_json_writes_it() {

@@ -3,8 +3,7 @@
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
-use serde::ser::{SerializeStruct, Serializer};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use super::Route;
 use crate::rng::Rng;
@@ -43,15 +42,6 @@ struct ActBody {
 struct ActResponse {
     episode_id: EpisodeId,
     acted: Acted,
-}
-
-impl Serialize for ActResponse {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut s = serializer.serialize_struct("ActResponse", 1 + Acted::FIELDS)?;
-        s.serialize_field("episode_id", &self.episode_id)?;
-        self.acted.serialize_fields(&mut s)?;
-        s.end()
-    }
 }
 
 impl extract::WriteJson for ActResponse {
@@ -110,8 +100,21 @@ async fn episodes_delete(State(app): State<AppState>, id: EpisodeId) -> Result<S
 
 #[cfg(test)]
 mod tests {
+    use serde::ser::{Serialize, SerializeStruct, Serializer};
+
     use super::*;
     use crate::server::extract::WriteJson;
+
+    /// The reference the written answer is checked against: what serde
+    /// writes from the answer's fields, in the order the spec lists them.
+    impl Serialize for ActResponse {
+        fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+            let mut s = serializer.serialize_struct("ActResponse", 1 + Acted::FIELDS)?;
+            s.serialize_field("episode_id", &self.episode_id)?;
+            self.acted.serialize_fields(&mut s)?;
+            s.end()
+        }
+    }
 
     #[test]
     fn the_act_answer_is_written_as_serde_json_writes_it() {
