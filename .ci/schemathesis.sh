@@ -6,7 +6,7 @@
 # runs every check but one, stops the server. Exits non-zero on any failure.
 #
 # Checks: all, except `use_after_free`: it expects a GET after a DELETE to
-# answer 404, but DELETE *ends* an episode (CONTRACTS §4): GET shows it with
+# answer 404, but DELETE *ends* an episode (docs/formats.md §4): GET shows it with
 # `ended: true`, and acting on it answers 409 `episode_ended`.
 # `positive_data_acceptance` also accepts 422 on the two act operations: a
 # state's length must be the served model's `state_dim`, and a stateless

@@ -1,4 +1,4 @@
-//! The batch CSV format (CONTRACTS §1) through the public API, with real
+//! The batch CSV format (docs/formats.md §1) through the public API, with real
 //! files: every kind of bad input is rejected with its line and column.
 
 use std::io::Write as _;

@@ -1,4 +1,4 @@
-//! The 2-D world of CONTRACTS §2 and the batch generator, through the public API.
+//! The 2-D world of docs/formats.md §2 and the batch generator, through the public API.
 
 #![allow(clippy::unwrap_used, reason = "a failing test should panic")]
 

@@ -47,7 +47,7 @@ pub enum Command {
 /// `bftq generate`.
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
-    /// World JSON (CONTRACTS §2); default: the built-in 5x5 world.
+    /// World JSON (docs/formats.md §2); default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
     /// Number of transitions.
@@ -64,7 +64,7 @@ pub struct GenerateArgs {
 /// `bftq train`. Flags override the `--config` file, which overrides the defaults.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Batch CSV (CONTRACTS §1).
+    /// Batch CSV (docs/formats.md §1).
     #[arg(long)]
     pub data: PathBuf,
     /// Output model file.

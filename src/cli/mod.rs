@@ -1,4 +1,4 @@
-//! The `bftq` command line (CONTRACTS §3): one binary, one subcommand per job.
+//! The `bftq` command line (docs/formats.md §3): one binary, one subcommand per job.
 //!
 //! Every command prints `--help`, exits non-zero with a one-line cause on bad
 //! input, and never panics on what a user typed.

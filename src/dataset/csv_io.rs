@@ -1,4 +1,4 @@
-//! The batch CSV format of CONTRACTS §1: reading (with errors that name the
+//! The batch CSV format of docs/formats.md §1: reading (with errors that name the
 //! source, line and column) and writing.
 //!
 //! ```text

@@ -1,4 +1,4 @@
-//! Transitions and batches: the CSV format of CONTRACTS §1, read and written.
+//! Transitions and batches: the CSV format of docs/formats.md §1, read and written.
 
 mod batch;
 mod csv_io;

@@ -14,7 +14,7 @@ pub enum EnvError {
         #[source]
         source: std::io::Error,
     },
-    /// The text is not JSON of the world's shape (CONTRACTS §2); `message`
+    /// The text is not JSON of the world's shape (docs/formats.md §2); `message`
     /// carries serde_json's line and column.
     #[error("{source_name}: not a valid world file: {message}")]
     Json { source_name: String, message: String },

@@ -1,4 +1,4 @@
-//! The batch generator behind `bftq generate` (CONTRACTS §3): states uniform
+//! The batch generator behind `bftq generate` (docs/formats.md §3): states uniform
 //! over the non-terminal states, actions uniform, one step each.
 
 use rayon::prelude::*;

@@ -1,6 +1,6 @@
 //! Simulators: the [`Env`] trait, the paper's continuous 2-D [`World`]
-//! (CONTRACTS §2) and [`generate`], the batch generator behind
-//! `bftq generate` (CONTRACTS §3).
+//! (docs/formats.md §2) and [`generate`], the batch generator behind
+//! `bftq generate` (docs/formats.md §3).
 
 mod error;
 mod generate;

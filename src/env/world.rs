@@ -1,5 +1,5 @@
 //! The seed paper's continuous N x N world (Section 5), exactly as
-//! CONTRACTS §2 specifies it: its JSON file, its checks and its dynamics.
+//! docs/formats.md §2 specifies it: its JSON file, its checks and its dynamics.
 
 use std::path::Path;
 
@@ -43,7 +43,7 @@ impl Disc {
     }
 }
 
-/// A 2-D world (CONTRACTS §2). Fields are public so worlds can be built in
+/// A 2-D world (docs/formats.md §2). Fields are public so worlds can be built in
 /// code; [`World::validate`] checks what [`World::from_json_str`] checks.
 ///
 /// Unknown JSON fields are ignored so that files written for a later version
@@ -183,7 +183,7 @@ impl Env for World {
         self.start.to_vec()
     }
 
-    /// CONTRACTS §2. A move always draws two normals (x noise, then y noise),
+    /// docs/formats.md §2. A move always draws two normals (x noise, then y noise),
     /// even with `noise_std == 0`, so the random stream advances the same way
     /// whatever the noise level; `dont_move` draws nothing.
     ///

@@ -76,7 +76,7 @@ pub fn rollout(
     Ok(ep)
 }
 
-/// Statistics of the episodes played at one budget (CONTRACTS §3, `eval --json`).
+/// Statistics of the episodes played at one budget (docs/formats.md §3, `eval --json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BudgetResult {
     pub budget: f64,

@@ -4,7 +4,7 @@
 //! lattice.
 //!
 //! A budgeted policy decides at (state, budget) and passes a budget on with
-//! the action, before the next state is known (CONTRACTS §4: "the episode's
+//! the action, before the next state is known (docs/formats.md §4: "the episode's
 //! budget becomes `next_budget`"): every outcome of the move continues with
 //! that same budget. BFTQ's SOLVE then spends all of it wherever it buys any
 //! reward at all. The LP's optimum may instead give each outcome its own

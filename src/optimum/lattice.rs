@@ -29,7 +29,7 @@ pub const MAX_SUBSAMPLES: usize = 51;
 pub(crate) const MOVES: [(usize, f64, f64); 2] =
     [(crate::env::MOVE_RIGHT, 1.0, 0.0), (crate::env::MOVE_BOTTOM, 0.0, 1.0)];
 
-/// What a landing point is: tested goal first, as in CONTRACTS §2.
+/// What a landing point is: tested goal first, as in docs/formats.md §2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
     Goal,

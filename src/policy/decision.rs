@@ -1,4 +1,4 @@
-//! What the policy answers (CONTRACTS §3, "decision").
+//! What the policy answers (docs/formats.md §3, "decision").
 
 use std::borrow::Cow;
 

@@ -1,7 +1,7 @@
 //! API errors: one enum, one JSON body.
 //!
 //! Every error answer is `{"error": {"code": "...", "message": "...",
-//! "details": {...}}}` (CONTRACTS §4). `message` is for people; `code` is for
+//! "details": {...}}}` (docs/formats.md §4). `message` is for people; `code` is for
 //! programs; `details` is always an object (`{}` when there is nothing more).
 //!
 //! | code | status | when | details |

@@ -1,4 +1,4 @@
-//! The HTTP service: the v1 API of CONTRACTS §4 over a [`BudgetedPolicy`].
+//! The HTTP service: the v1 API of docs/formats.md §4 over a [`BudgetedPolicy`].
 //!
 //! - [`serve`] is `bftq serve`: settings ([`ServeArgs`], by flag or
 //!   environment variable) are checked into a loaded model and a bound

@@ -57,7 +57,7 @@ pub struct Answer {
 }
 
 impl Answer {
-    /// Asserts an error answer of CONTRACTS §4 with this status and code.
+    /// Asserts an error answer of docs/formats.md §4 with this status and code.
     pub fn assert_error(&self, status: StatusCode, code: &str) -> &Value {
         assert_eq!(self.status, status, "{}", self.body);
         let error = &self.body["error"];

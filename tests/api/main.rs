@@ -1,4 +1,4 @@
-//! The HTTP API (CONTRACTS §4) against a real server: one test binary.
+//! The HTTP API (docs/formats.md §4) against a real server: one test binary.
 
 #![allow(clippy::unwrap_used, reason = "a failing test should panic")]
 
@@ -9,6 +9,7 @@ mod determinism;
 mod episodes;
 mod errors;
 mod floors;
+mod golden;
 mod lifetime;
 mod limits;
 mod metrics;
