@@ -407,3 +407,18 @@ fn random_worlds_feed_the_generator() {
     assert_eq!(text.lines().count(), 51);
     assert!(text.starts_with("state_0,state_1,action,reward,cost,next_state_0,next_state_1,done"));
 }
+
+#[test]
+fn act_prints_the_pinned_bytes() {
+    // `bftq act` on the shipped model, as a build before the answer writers
+    // moved printed it (tests/golden/cli-act.json).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cases: Value = serde_json::from_str(&std::fs::read_to_string(root.join("tests/golden/cli-act.json")).unwrap()).unwrap();
+    let model = root.join("models/paper-5x5.bftq");
+    for case in cases.as_array().unwrap() {
+        let args: Vec<&str> = case["args"].as_str().unwrap().split(' ').collect();
+        let mut all = vec!["act", "--model", model.to_str().unwrap()];
+        all.extend(&args);
+        assert_eq!(ok(&all), case["stdout"].as_str().unwrap(), "{args:?}");
+    }
+}
