@@ -4,7 +4,7 @@
 //! collected, for `GET /health`, `POST /v1/act` and
 //! `POST /v1/episodes/{id}/act` (on 1,024 episodes taken in turn).
 //!
-//! The load benchmark (`.ci/bench-serve.sh`) measures the whole server; the
+//! The load benchmark (`benches/serve/run.sh`) measures the whole server; the
 //! difference is the kernel and hyper. Figures are ns per request, medians
 //! of `BFTQ_BENCH_RUNS` runs (default 7): the machine is shared and noisy.
 //! `BFTQ_BENCH_ONLY=episode` (or `health`, `act`) times one request alone,

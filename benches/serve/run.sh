@@ -4,10 +4,10 @@
 # connections on loopback; every endpoint is measured against the same server
 # in the same run, so that their ratio means something on a noisy machine.
 #
-#   bash .ci/bench-serve.sh                 5 rounds of 8 s per endpoint, then memory
-#   ROUNDS=1 DURATION=3 bash .ci/bench-serve.sh     a quick look
-#   BFTQ_BIN=/path/to/bftq bash .ci/bench-serve.sh  another binary (default:
-#                                           cargo build --release, target/release/bftq)
+#   bash benches/serve/run.sh                         5 rounds of 8 s per endpoint, then memory
+#   ROUNDS=1 DURATION=3 bash benches/serve/run.sh     a quick look
+#   BFTQ_BIN=/path/to/bftq bash benches/serve/run.sh  another binary (default:
+#                                                     cargo build --release, target/release/bftq)
 #
 # Throughput: GET /health, POST /v1/act (stateless, state [0,0], budget 0.2)
 # and POST /v1/episodes/{id}/act (state [0,0]) on 1024 episodes made
@@ -40,9 +40,16 @@
 # Exit status: 0 when measured (the target is reported, not enforced; set
 # STRICT=1 to exit 1 when it is missed). Knobs: ROUNDS MAX_ROUNDS DURATION CONNS
 # SERVER_CPU CLIENT_CPU NICE EPISODES TTL BFTQ_BIN ROUTES.
+#
+# The Python parts are beside this script, each called with its arguments:
+# episode_act_lua.py (the 1024 episodes and wrk's script for them),
+# create_episodes.py (a memory wave), throughput_report.py (the tables), and
+# the arithmetic of kib_to_mib.py, sweep_interval.py, sweep_wait.py,
+# elapsed.py and shorter_than.py.
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 ROOT=$PWD
+HERE=$ROOT/benches/serve
 OUT=$ROOT/target/bench-serve
 mkdir -p "$OUT"
 
@@ -62,7 +69,7 @@ BODY_EPISODE_ACT='{"state": [0, 0]}'
 
 step() { printf '\n==> %s\n' "$*"; }
 fail() {
-    printf 'bench-serve.sh: FAILED: %s\n' "$*" >&2
+    printf 'benches/serve/run.sh: FAILED: %s\n' "$*" >&2
     exit 1
 }
 
@@ -130,7 +137,7 @@ live_episodes() {
 }
 rss_kib() { awk '/^VmRSS:/ {print $2}' "/proc/$SERVER_PID/status"; }
 hwm_kib() { awk '/^VmHWM:/ {print $2}' "/proc/$SERVER_PID/status"; }
-mib() { python3 -c "import sys; print(f'{int(sys.argv[1]) / 1024:.1f}')" "$1"; }
+mib() { python3 "$HERE/kib_to_mib.py" "$1"; }
 
 {
     echo "machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')"
@@ -165,39 +172,8 @@ wrk.headers["Content-Type"] = "application/json"
 EOF
 
 # 1024 episodes, made with one keep-alive connection; wrk takes them in turn.
-taskset -c "$CLIENT_CPU" python3 - "$URL" 1024 "$OUT/episode-act.lua" "$BODY_EPISODE_ACT" <<'EOF' || fail "creating the episodes"
-import http.client, json, sys, urllib.parse
-url, n, out, body = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
-u = urllib.parse.urlsplit(url)
-c = http.client.HTTPConnection(u.hostname, u.port, timeout=10)
-ids = []
-for _ in range(n):
-    c.request("POST", "/v1/episodes", body='{"budget": 0.2}', headers={"Content-Type": "application/json"})
-    r = c.getresponse()
-    answer = r.read()
-    if r.status != 201:
-        sys.exit(f"POST /v1/episodes answered {r.status}: {answer!r}")
-    ids.append(json.loads(answer)["episode_id"])
-with open(out, "w") as f:
-    f.write("local ids = {\n" + "".join(f'  "{i}",\n' for i in ids) + "}\n")
-    # Every request is formatted once, up front: formatting one per call
-    # costs wrk more than the server's answer and would measure the client.
-    f.write(f"""local body = '{body}'
-local headers = {{["Content-Type"] = "application/json"}}
-local requests = {{}}
-local i = 0
-init = function()
-  for k, id in ipairs(ids) do
-    requests[k] = wrk.format("POST", "/v1/episodes/" .. id .. "/act", headers, body)
-  end
-end
-request = function()
-  i = i % #requests + 1
-  return requests[i]
-end
-""")
-print(f"{len(ids)} episodes made")
-EOF
+taskset -c "$CLIENT_CPU" python3 "$HERE/episode_act_lua.py" "$URL" 1024 "$OUT/episode-act.lua" "$BODY_EPISODE_ACT" ||
+    fail "creating the episodes"
 cat "$OUT/done.lua" >>"$OUT/episode-act.lua"
 cat - "$OUT/done.lua" >"$OUT/post-health.lua" <<EOF
 wrk.method = "POST"
@@ -285,50 +261,20 @@ sleep 1
 mem_idle=$(rss_kib)
 mem_live=$(live_episodes)
 # Sweeps run every TTL/10 (1 s to 30 s): wait for the TTL, one sweep and 1 s.
-sweep=$(python3 -c "import sys; t=int(sys.argv[1]); print(min(max(t / 10, 1), 30))" "$TTL")
+sweep=$(python3 "$HERE/sweep_interval.py" "$TTL")
 declare -a MEM_ROWS=()
 for wave in 1 2; do
     t0=$(date +%s.%N)
-    taskset -c "$CLIENT_CPU" python3 - "$URL" "$EPISODES" "$OUT/wave$wave-first-id" <<'EOF' || fail "creating $EPISODES episodes"
-# POST /v1/episodes n times, pipelined (HTTP/1.1) on 4 connections in
-# batches of 256 each, every answer checked to be a 201.
-import socket, sys, urllib.parse
-url, n, first_out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-u = urllib.parse.urlsplit(url)
-body = b'{"budget": 0.2}'
-req = (b"POST /v1/episodes HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\n"
-       b"Content-Length: %d\r\n\r\n" % len(body)) + body
-conns = [socket.create_connection((u.hostname, u.port), timeout=30) for _ in range(4)]
-left, first, batch = n, None, 256
-while left:
-    sent = []
-    for c in conns:
-        k = min(batch, left)
-        if k:
-            c.sendall(req * k)
-            sent.append((c, k))
-            left -= k
-    for c, k in sent:
-        buf = b""
-        while buf.count(b"HTTP/1.1 ") < k or not buf.endswith(b"}"):
-            chunk = c.recv(1 << 20)
-            if not chunk:
-                sys.exit("the server closed the connection")
-            buf += chunk
-        if buf.count(b"HTTP/1.1 201 ") != k:
-            sys.exit("POST /v1/episodes: not all 201: " + buf.split(b"HTTP/1.1 ")[1][:300].decode())
-        if first is None:
-            first = buf.split(b'"episode_id":"')[1].split(b'"')[0].decode()
-open(first_out, "w").write(first)
-EOF
-    made_in=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$t0" "$(date +%s.%N)")
+    taskset -c "$CLIENT_CPU" python3 "$HERE/create_episodes.py" "$URL" "$EPISODES" "$OUT/wave$wave-first-id" ||
+        fail "creating $EPISODES episodes"
+    made_in=$(python3 "$HERE/elapsed.py" "$t0" "$(date +%s.%N)")
     after_create=$(rss_kib)
-    python3 -c "import sys; sys.exit(float(sys.argv[1]) >= float(sys.argv[2]))" "$made_in" "$TTL" ||
+    python3 "$HERE/shorter_than.py" "$made_in" "$TTL" ||
         echo "warning: making them took longer than the TTL: some had expired before the last was made"
     live_create=$(live_episodes)
     echo "wave $wave: $EPISODES episodes made in $made_in s (client on CPU $CLIENT_CPU): VmRSS $(mib "$after_create") MiB, live episodes $live_create"
     first_id=$(cat "$OUT/wave$wave-first-id")
-    wait_s=$(python3 -c "import sys; print(float(sys.argv[1]) + float(sys.argv[2]) + 1)" "$TTL" "$sweep")
+    wait_s=$(python3 "$HERE/sweep_wait.py" "$TTL" "$sweep")
     sleep "$wait_s"
     after_sweep=$(rss_kib)
     live_sweep=$(live_episodes)
@@ -343,95 +289,7 @@ stop_server
 
 # --- report ------------------------------------------------------------------------
 step "results"
-python3 - "$OUT" "$ROUNDS" "$DURATION" "$CONNS" "${ROUTES:-}" <<'EOF' >"$OUT/throughput.md"
-import re, statistics, sys
-out, rounds, duration, conns = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
-unit = {"us": 1e-3, "ms": 1.0, "s": 1e3}
-def raw_latencies(path):
-    """wrk 4 corrects its histogram for coordinated omission before done()
-    sees it: every latency n >= 2e (e = duration / (requests / connections),
-    in integer µs) also adds one sample at n - e, n - 2e, ... > e. This
-    undoes it, from the top down, and checks that one sample per request is
-    left."""
-    lines = open(path).read().split("\n")
-    duration, requests, conns = map(int, lines[0].split())
-    hist = {int(v): int(c) for v, c in (l.split() for l in lines[1:] if l)}
-    e = duration // (requests // conns)
-    top = max(hist)
-    raw = {}
-    for v in sorted(hist, reverse=True):
-        c = hist[v]
-        if v > e:
-            c -= sum(raw.get(m, 0) for m in range(v + e, top + 1, e))
-        raw[v] = c
-    if sum(raw.values()) != requests or min(raw.values()) < 0:
-        sys.exit(f"{path}: cannot undo wrk's correction ({sum(raw.values())} samples for {requests} requests)")
-    def pct(p):
-        rank, seen = p / 100 * requests, 0
-        for v in sorted(raw):
-            seen += raw[v]
-            if seen >= rank:
-                return v / 1000
-    return pct
-def parse(path):
-    text = open(path).read()
-    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", text).group(1))
-    m = re.search(r"^\s+99%\s+([\d.]+)(us|ms|s)\s*$", text, re.M)
-    wrk99 = float(m.group(1)) * unit[m.group(2)]
-    pct = raw_latencies(path[:-4] + ".hist")
-    done = int(re.search(r"(\d+) requests in", text).group(1))
-    c0, w0, s0, c1, w1, s1, hz = map(int, open(path[:-4] + ".sched").read().split())
-    return (rps, pct(50), pct(90), pct(99), wrk99, (c1 - c0) / hz / done * 1e6,
-            (w1 - w0) / 1e6, (s1 - s0) / hz * 1e3)
-names = {"health": "GET /health", "act": "POST /v1/act (stateless)", "episode-act": "POST /v1/episodes/{id}/act"}
-extra = {"model": ("GET /v1/model", "a larger answer"),
-         "post-health": ("POST /health with the act's body (405)", "a POST with a body, a JSON answer"),
-         "get-episode": ("GET /v1/episodes/{id}", "the id in the path, the episode store, a JSON answer")}
-routes = bool(sys.argv[5])
-if routes:
-    names.update({e: name for e, (name, _) in extra.items()})
-med = {}
-verdicts = [l.split() for l in open(f"{out}/rounds").read().splitlines()]
-chosen = [int(r) for r, v in verdicts if v == "quiet"][:rounds]
-busy = sum(v == "busy" for _, v in verdicts)
-if len(chosen) < rounds:
-    chosen = [int(r) for r, _ in verdicts]
-    taken = f"all {len(chosen)} rounds (too few quiet ones: other work had the server's CPU)"
-else:
-    taken = f"{len(chosen)} quiet rounds" + (f" ({busy} busy ones left out)" if busy else "")
-print(f"Median of {taken}, {duration} s per endpoint and round, {conns} connections, "
-      f"wrk -t1 on one CPU, the server (--workers 1) on the other.\n")
-print("| endpoint | req/s | p50 (ms) | p90 (ms) | p99 (ms) | wrk's p99 (ms) | server CPU per request (µs) "
-      "| server waiting for its CPU (ms) | steal (ms) | req/s of each round |")
-print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
-for e, name in names.items():
-    runs = [parse(f"{out}/round{r}-{e}.txt") for r in chosen]
-    rps, p50, p90, p99, wrk99, cpu, wait, steal = (statistics.median(x[i] for x in runs) for i in range(8))
-    med[e] = (rps, p50, p99, cpu, wrk99)
-    each = ", ".join(f"{x[0]:,.0f}" for x in runs)
-    print(f"| {name} | {rps:,.0f} | {p50:.2f} | {p90:.2f} | {p99:.2f} | {wrk99:.2f} | {cpu:.1f} | {wait:.0f} | {steal:.0f} | {each} |")
-print(f"\np50, p90, p99: the latencies of the requests made. wrk's p99 is corrected for coordinated omission "
-      f"(a stall counts as if requests had kept coming at the measured rate), so a few stalls of the machine "
-      f"lift it far above what the requests saw. Waiting and steal: time the server was runnable but "
-      f"another process had its CPU, and time the hypervisor took from the two CPUs, per run.")
-if routes:
-    print("\nWhat each request costs the server beyond GET /health: the median of the rounds' differences "
-          "of server CPU per request, and their range.\n")
-    print("| request | what it adds to GET /health | server CPU beyond /health (µs) | range (µs) |")
-    print("|---|---|---:|---|")
-    for e, what in [*((e, w) for e, (_, w) in extra.items()),
-                    ("act", "a POST, the policy, the decision's answer"), ("episode-act", "all of the above")]:
-        d = [parse(f"{out}/round{r}-{e}.txt")[5] - parse(f"{out}/round{r}-health.txt")[5] for r in chosen]
-        print(f"| {names[e]} | {what} | {statistics.median(d):+.1f} | {min(d):+.1f} to {max(d):+.1f} |")
-# The ratio of each round (same moment, same machine), then their median.
-ratio = statistics.median(parse(f"{out}/round{r}-episode-act.txt")[0] / parse(f"{out}/round{r}-health.txt")[0]
-                          for r in chosen)
-ok = ratio >= 0.70 and med["episode-act"][2] < 5.0
-print(f"\nEpisode act / health: {ratio:.0%} of the throughput (target >= 70%), "
-      f"p99 {med['episode-act'][2]:.2f} ms (wrk's: {med['episode-act'][4]:.2f} ms; target < 5 ms): "
-      f"{'target met' if ok else 'TARGET MISSED'}.")
-open(f"{out}/target", "w").write("met" if ok else "missed")
-EOF
+python3 "$HERE/throughput_report.py" "$OUT" "$ROUNDS" "$DURATION" "$CONNS" "${ROUTES:-}" >"$OUT/throughput.md"
 {
     echo
     echo "Memory (VmRSS of the server, --episode-ttl $TTL, --workers 1):"
