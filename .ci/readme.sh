@@ -69,7 +69,7 @@ bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacin
 bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
 ls "$work/results/fig6" "$work/results/fig8" "$work/results-floors/fig6"
 
-echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (README, Quality)"
+echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (docs/quality.md)"
 # The debug build that `cargo test` already made: no release build of the
 # dev-dependencies for it.
 out=$(cargo run --quiet --locked --example bmdp -- --budgets 0.1 --grids 0.05:1,0.005:1 --floors 3)
