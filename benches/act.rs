@@ -14,9 +14,9 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use bftq::fitted_q::QScratch;
 use bftq::model::Model;
 use bftq::policy::Mode;
+use bftq::policy::QScratch;
 use bftq::rng::Rng;
 
 const STATES: usize = 4096;

@@ -16,10 +16,10 @@ use std::time::Instant;
 
 use bftq::dataset::Batch;
 use bftq::env::{World, generate};
-use bftq::fitted_q::{QScratch, hull_points};
 use bftq::hull::Hull;
 use bftq::model::Model;
 use bftq::params::{BudgetMode, TrainParams};
+use bftq::policy::{QScratch, hull_points};
 use bftq::regressor::{ForestParams, Rows};
 use smartcore::ensemble::extra_trees_regressor::{ExtraTreesRegressor, ExtraTreesRegressorParameters};
 use smartcore::linalg::basic::matrix::DenseMatrix;

@@ -23,7 +23,6 @@
 //! - [`optimum`]: the reference frontier of the 2-D world: the constrained-MDP LP on a lattice, checked by simulation.
 //! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
-//! - [`json`]: the JSON object writer of the act answers.
 
 /// `FromStr` and `Display` for a unit enum by its kebab-case names (the
 /// names the CLI flags, config files and JSON use).
@@ -60,7 +59,6 @@ pub mod eval;
 pub mod fitted_q;
 pub mod hash;
 pub mod hull;
-pub mod json;
 pub mod model;
 pub mod optimum;
 pub mod params;

@@ -413,7 +413,8 @@ fn act_prints_the_pinned_bytes() {
     // `bftq act` on the shipped model, as a build before the answer writers
     // moved printed it (tests/golden/cli-act.json).
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cases: Value = serde_json::from_str(&std::fs::read_to_string(root.join("tests/golden/cli-act.json")).unwrap()).unwrap();
+    let cases: Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("tests/golden/cli-act.json")).unwrap()).unwrap();
     let model = root.join("models/paper-5x5.bftq");
     for case in cases.as_array().unwrap() {
         let args: Vec<&str> = case["args"].as_str().unwrap().split(' ').collect();

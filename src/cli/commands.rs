@@ -14,7 +14,7 @@ use crate::env::{World, default_hole_count, generate};
 use crate::eval::{BudgetResult, Series, SvgPlot, evaluate};
 use crate::model::Model;
 use crate::params::{Algorithm, TrainParams};
-use crate::rng::Rng;
+use crate::policy::Stepper;
 
 /// Runs one subcommand.
 pub fn run(command: Command) -> Result<()> {
@@ -148,9 +148,10 @@ fn act_cmd(a: ActArgs) -> Result<()> {
         .floor
         .map(|f| model.policy.floor_index(f).with_context(|| format!("--floor {f}")))
         .transpose()?;
-    let d = model
-        .policy
-        .decide(&a.state, a.budget, floor, a.mode, &mut Rng::new(a.seed))?;
+    // As `POST /v1/act` decides with this seed: step 0 of an episode.
+    let d = Stepper::new(a.budget, a.seed)
+        .following(floor)
+        .decide(&model.policy, &a.state, a.mode)?;
     say!("{}", serde_json::to_string_pretty(&d)?);
     Ok(())
 }
@@ -166,7 +167,7 @@ fn inspect_cmd(a: InspectArgs) -> Result<()> {
         "budget_grid": p.grid(),
         "training": model.info,
     });
-    if !p.floored().is_empty() {
+    if p.has_floors() {
         info["price_floors"] = serde_json::json!(p.floors());
     }
     say!("{}", serde_json::to_string_pretty(&info)?);

@@ -3,12 +3,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{BudgetResult, Episode, evaluate, rollout};
+use super::{BudgetResult, Episode, episode_seed, evaluate, rollout};
 use crate::env::{Env, World, generate};
 use crate::model::Model;
 use crate::params::{Algorithm, TrainParams};
 use crate::policy::Mode;
-use crate::rng::Rng;
 
 /// Settings shared by the experiments.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -202,16 +201,7 @@ pub fn fig8(
         .enumerate()
         .map(|(j, &b)| {
             let eps = (0..episodes as u64)
-                .map(|e| {
-                    rollout(
-                        &model.policy,
-                        world,
-                        b,
-                        cfg.mode,
-                        &mut Rng::stream(cfg.seed, (j as u64) << 32 | e),
-                        true,
-                    )
-                })
+                .map(|e| rollout(&model.policy, world, b, cfg.mode, episode_seed(cfg.seed, j, e), true))
                 .collect::<Result<Vec<_>, _>>()?;
             Ok((b, eps))
         })

@@ -12,5 +12,5 @@ mod world_plot;
 
 pub use experiment::{ExperimentConfig, MethodPoint, Tick, fig6, fig7, fig8, random_world};
 pub use plot::{Series, SvgPlot};
-pub use rollout::{BudgetResult, Episode, StepRecord, evaluate, rollout};
+pub use rollout::{BudgetResult, Episode, StepRecord, WORLD_STREAM, episode_seed, evaluate, rollout};
 pub use world_plot::trajectories_svg;

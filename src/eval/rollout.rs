@@ -4,8 +4,19 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::env::Env;
-use crate::policy::{BudgetedPolicy, Mode, PolicyError};
+use crate::policy::{BudgetedPolicy, Mode, PolicyError, Stepper};
 use crate::rng::Rng;
+
+/// The stream of an episode's seed its simulator draws from. The policy's
+/// draws take streams 0, 1, 2, ... (step `k` draws from stream `k`, as
+/// [`Stepper`] does, and as the server's episodes do), so the same seed
+/// plays the same episode here and over HTTP.
+pub const WORLD_STREAM: u64 = u64::MAX;
+
+/// The seed of episode `e` at budget index `j` of an evaluation with `seed`.
+pub fn episode_seed(seed: u64, j: usize, e: u64) -> u64 {
+    Rng::stream(seed, ((j as u64) << 32) | e).next_u64()
+}
 
 /// One step of an episode, for trajectory plots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,17 +40,20 @@ pub struct Episode {
     pub steps: Vec<StepRecord>,
 }
 
-/// Plays one episode from the start state with `budget`, drawing from `rng`.
+/// Plays one episode from the start state with `budget` and `seed`: the
+/// policy's step `k` draws from stream `k` of the seed (a [`Stepper`]), the
+/// simulator from stream [`WORLD_STREAM`].
 pub fn rollout(
     policy: &BudgetedPolicy,
     env: &dyn Env,
     budget: f64,
     mode: Mode,
-    rng: &mut Rng,
+    seed: u64,
     record: bool,
 ) -> Result<Episode, PolicyError> {
     let mut state = env.start();
-    let mut budget = budget;
+    let mut stepper = Stepper::new(budget, seed);
+    let mut world = Rng::stream(seed, WORLD_STREAM);
     let mut ep = Episode {
         reward: 0.0,
         cost: 0.0,
@@ -47,13 +61,9 @@ pub fn rollout(
         last_state: Vec::new(),
         steps: Vec::new(),
     };
-    // The first step picks the price-floor variant (models with floors);
-    // the episode keeps it.
-    let mut floor = None;
     for _ in 0..env.horizon() {
-        let d = policy.decide(&state, budget, floor, mode, rng)?;
-        floor = Some(d.variant);
-        let step = env.step(&state, d.action, rng);
+        let d = stepper.decide(policy, &state, mode)?;
+        let step = env.step(&state, d.action, &mut world);
         ep.reward += step.reward;
         ep.cost += step.cost;
         ep.length += 1;
@@ -61,12 +71,14 @@ pub fn rollout(
             ep.steps.push(StepRecord {
                 state: state.clone(),
                 action: d.action,
-                budget,
+                budget: stepper.budget(),
                 reward: step.reward,
                 cost: step.cost,
             });
         }
-        budget = d.next_budget;
+        // The first step picks the price-floor variant (models with
+        // floors); the stepper keeps it.
+        stepper.advance(&d);
         state = step.next_state;
         if step.done {
             break;
@@ -129,7 +141,7 @@ impl BudgetResult {
 }
 
 /// Plays `episodes` episodes at each budget, in parallel. Episode `e` of
-/// budget `j` draws from `Rng::stream(seed, j << 32 | e)`, so results depend
+/// budget `j` has the seed [`episode_seed`]`(seed, j, e)`, so results depend
 /// on the seed only, not on the thread count.
 pub fn evaluate(
     policy: &BudgetedPolicy,
@@ -145,10 +157,7 @@ pub fn evaluate(
         .map(|(j, &budget)| {
             let eps = (0..episodes as u64)
                 .into_par_iter()
-                .map(|e| {
-                    let mut rng = Rng::stream(seed, ((j as u64) << 32) | e);
-                    rollout(policy, env, budget, mode, &mut rng, false)
-                })
+                .map(|e| rollout(policy, env, budget, mode, episode_seed(seed, j, e), false))
                 .collect::<Result<Vec<_>, _>>()?;
             Ok(BudgetResult::of(budget, &eps))
         })

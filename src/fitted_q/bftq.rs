@@ -5,21 +5,24 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::iterate::iterate;
-use super::{
-    BudgetModel, ByAction, FloorReport, Observer, PolicyTargets, QFunctions, QScratch, TrainReport, Trained, Variant,
-    fit_seed, hull_points,
-};
+use super::{ByAction, FloorReport, Observer, TrainReport, fit_seed};
 use crate::dataset::Batch;
 use crate::hull::Hull;
 use crate::params::ValidTrainParams;
+use crate::policy::{BudgetModel, PolicyTargets, QFunctions, QScratch, Variant, hull_points};
 use crate::regressor::Rows;
 
 /// Runs BFTQ on `batch`: the plain policy, then one variant per price floor.
-pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, obs: &mut dyn Observer) -> Trained {
+pub(super) fn train(
+    batch: &Batch,
+    n_actions: usize,
+    params: &ValidTrainParams,
+    obs: &mut dyn Observer,
+) -> (Vec<Variant>, TrainReport) {
     let started = Instant::now();
     let by_action = ByAction::new(batch, n_actions);
     let (q, pi_b, mut report) = train_variant(batch, n_actions, &by_action, params, 0.0, obs);
-    let mut floored = Vec::new();
+    let mut variants = vec![Variant { floor: 0.0, q, pi_b }];
     for &floor in &params.get().floors {
         obs.variant(&format!("price floor {floor}"));
         let (q, pi_b, r) = train_variant(batch, n_actions, &by_action, params, floor, obs);
@@ -30,16 +33,10 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
             policy_fit_s: r.policy_fit_s,
             total_s: r.total_s,
         });
-        floored.push(Variant { floor, q, pi_b });
+        variants.push(Variant { floor, q, pi_b });
     }
     report.total_s = started.elapsed().as_secs_f64();
-    Trained {
-        grid: params.grid().to_vec(),
-        q,
-        pi_b: Some(pi_b),
-        floored,
-        report,
-    }
+    (variants, report)
 }
 
 /// Fitted-Q and the fit of π and b with SOLVE cut at `floor` at the next

@@ -8,27 +8,17 @@
 use std::time::Instant;
 
 use super::iterate::iterate;
-use super::{ByAction, Observer, Trained};
+use super::{ByAction, Observer, TrainReport};
 use crate::dataset::Batch;
 use crate::params::ValidTrainParams;
+use crate::policy::{FTQ_GRID, QFunctions, greedy};
 
-/// The one-point grid of an FTQ model: its Q-functions ignore the budget.
-pub const FTQ_GRID: [f64; 1] = [0.0];
-
-/// The greedy action on `q_r - λ q_c` in a block `[action][q_r, q_c]`
-/// (ties: the lowest index).
-pub fn greedy(block: &[f64], lambda: f64) -> usize {
-    let mut best = (0, f64::NEG_INFINITY);
-    for (a, pair) in block.chunks_exact(2).enumerate() {
-        let v = pair[0] - lambda * pair[1];
-        if v > best.1 {
-            best = (a, v);
-        }
-    }
-    best.0
-}
-
-pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, obs: &mut dyn Observer) -> Trained {
+pub(super) fn train(
+    batch: &Batch,
+    n_actions: usize,
+    params: &ValidTrainParams,
+    obs: &mut dyn Observer,
+) -> (QFunctions, TrainReport) {
     let started = Instant::now();
     let p = params.get();
     let (gamma, gamma_c, lambda) = (p.gamma, p.gamma_c, p.lambda);
@@ -45,11 +35,5 @@ pub(super) fn train(batch: &Batch, n_actions: usize, params: &ValidTrainParams, 
     };
     let (q, mut report) = iterate(batch, n_actions, &by_action, &FTQ_GRID, params, obs, &bootstrap);
     report.total_s = started.elapsed().as_secs_f64();
-    Trained {
-        grid: FTQ_GRID.to_vec(),
-        q,
-        pi_b: None,
-        floored: Vec::new(),
-        report,
-    }
+    (q, report)
 }

@@ -2,9 +2,10 @@
 
 use std::time::Instant;
 
-use super::{BudgetModel, ByAction, IterationReport, Observer, QFunctions, QScratch, TrainReport, fit_seed, rms_diff};
+use super::{ByAction, IterationReport, Observer, TrainReport, fit_seed, rms_diff};
 use crate::dataset::Batch;
 use crate::params::ValidTrainParams;
+use crate::policy::{BudgetModel, QFunctions, QScratch};
 
 /// Adds the discounted next-state values to the targets of the live rows:
 /// `(live rows, Q choosing at their next states, Q valuing there, targets

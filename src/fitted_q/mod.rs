@@ -9,59 +9,22 @@
 //! serving needs no optimisation.
 
 mod bftq;
-mod budget_model;
 mod ftq;
 mod iterate;
-mod q;
 mod report;
 
-pub use budget_model::BudgetModel;
-pub use ftq::{FTQ_GRID, greedy};
-pub use q::{QFunctions, QScratch, hull_points};
 pub use report::{FloorReport, IterationReport, Observer, TrainReport};
-
-use serde::{Deserialize, Serialize};
 
 use crate::dataset::Batch;
 use crate::params::{Algorithm, ValidTrainParams};
+use crate::policy::BudgetedPolicy;
 use crate::regressor::Rows;
 
-/// What a training run produces.
+/// What a training run produces: the policy it fitted and how it went.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trained {
-    /// The budget grid of the Q-functions (for FTQ, the single budget 0).
-    pub grid: Vec<f64>,
-    /// Q_r and Q_c per action over the grid (for FTQ, a one-point grid).
-    pub q: QFunctions,
-    /// BFTQ only: π and b at every grid budget (see [`PolicyTargets`]).
-    pub pi_b: Option<BudgetModel>,
-    /// BFTQ only: one variant per price floor of the settings, in order.
-    pub floored: Vec<Variant>,
+    pub policy: BudgetedPolicy,
     pub report: TrainReport,
-}
-
-/// A BFTQ policy trained with a price floor: past an episode's first step
-/// its SOLVE never buys reward at less than `floor` per unit of expected
-/// cost (its hulls are cut there, in the Bellman targets and in π and b).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Variant {
-    pub floor: f64,
-    pub q: QFunctions,
-    pub pi_b: BudgetModel,
-}
-
-/// Layout of the π/b model's outputs at each grid budget: the probability of
-/// each action, then each action's probability times the budget it passes on.
-/// Regressing the product keeps leaf averages consistent: the budget of an
-/// action is recovered as `mass / p`, a probability-weighted mean.
-#[derive(Debug, Clone, Copy)]
-pub struct PolicyTargets;
-
-impl PolicyTargets {
-    /// Outputs per grid budget for `n_actions` actions.
-    pub fn width(n_actions: usize) -> usize {
-        2 * n_actions
-    }
 }
 
 /// Why a batch cannot be trained on.
@@ -77,16 +40,21 @@ pub enum TrainError {
     TooFewActions { action: usize, n_actions: usize },
     #[error("cross-fitting needs every action in both folds (alternate rows); action {action} is missing from one")]
     CrossFitFold { action: usize },
+    /// The fitted parts do not make a policy: a bug of the trainer.
+    #[error("the trained parts do not make a policy ({0}); please report this")]
+    Assemble(String),
 }
 
-/// Trains the algorithm `params` names on `batch`. `n_actions` is the action
-/// count the model will have; every action must appear in the batch.
+/// Trains the algorithm `params` names on `batch` into a policy with the
+/// actions `action_names` (their count is the model's action count; every
+/// action must appear in the batch).
 pub fn train(
     batch: &Batch,
-    n_actions: usize,
+    action_names: Vec<String>,
     params: &ValidTrainParams,
     observer: &mut dyn Observer,
 ) -> Result<Trained, TrainError> {
+    let n_actions = action_names.len();
     if batch.is_empty() {
         return Err(TrainError::Empty);
     }
@@ -114,9 +82,26 @@ pub fn train(
             }
         }
     }
-    Ok(match params.get().algo {
-        Algorithm::Bftq => bftq::train(batch, n_actions, params, observer),
-        Algorithm::Ftq => ftq::train(batch, n_actions, params, observer),
+    let (policy, report) = match params.get().algo {
+        Algorithm::Bftq => {
+            let (variants, report) = bftq::train(batch, n_actions, params, observer);
+            let grid = params.grid().to_vec();
+            (
+                BudgetedPolicy::bftq(batch.state_dim, action_names, grid, variants),
+                report,
+            )
+        }
+        Algorithm::Ftq => {
+            let (q, report) = ftq::train(batch, n_actions, params, observer);
+            (
+                BudgetedPolicy::ftq(batch.state_dim, action_names, params.get().lambda, q),
+                report,
+            )
+        }
+    };
+    Ok(Trained {
+        policy: policy.map_err(TrainError::Assemble)?,
+        report,
     })
 }
 

@@ -3,7 +3,7 @@
 use super::*;
 use crate::dataset::{Batch, Transition};
 use crate::params::{BudgetMode, TrainParams};
-use crate::policy::{BudgetedPolicy, Mode};
+use crate::policy::{BudgetModel, BudgetedPolicy, Mode, VariantId};
 use crate::regressor::{ForestParams, RegressorKind, Rows};
 use crate::rng::Rng;
 
@@ -62,18 +62,21 @@ pub(crate) fn fig3_batch() -> Batch {
 
 pub(crate) fn policy_of(batch: &Batch, params: TrainParams) -> BudgetedPolicy {
     let params = params.check().expect("valid params");
-    let t = train(batch, batch.n_actions, &params, &mut ()).expect("trains");
-    let names = (0..batch.n_actions).map(|a| format!("a{a}")).collect();
-    BudgetedPolicy::new(
-        params.get().algo,
-        batch.state_dim,
-        names,
-        t.grid,
-        params.get().lambda,
-        t.q,
-        t.pi_b,
-    )
-    .with_floors(t.floored)
+    train(batch, names(batch.n_actions), &params, &mut ())
+        .expect("trains")
+        .policy
+}
+
+pub(crate) fn names(n: usize) -> Vec<String> {
+    (0..n).map(|a| format!("a{a}")).collect()
+}
+
+fn price(d: &crate::policy::Decision) -> Option<f64> {
+    d.floor.map(|f| f.price)
+}
+
+fn variant(d: &crate::policy::Decision) -> Option<usize> {
+    d.floor.map(|f| f.variant.index())
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -192,26 +195,32 @@ fn a_price_floor_keeps_the_budget_for_the_outcome_that_pays() {
             close(d.expected_reward, 0.5) && close(d.expected_cost, 0.05),
             "{exec:?} {d:?}"
         );
-        assert_eq!((d.floor, d.variant, d.action), (Some(2.0), 1, 1), "{d:?}");
+        assert_eq!((price(&d), variant(&d), d.action), (Some(2.0), Some(1), 1), "{d:?}");
         assert!(close(d.next_budget, 0.1), "{d:?}");
         // Past the first step the variant holds: s1 buys, s2 stops and
         // leaves its budget unspent; the plain variant would buy in both.
         for (state, buys_with_floor) in [(&s1, true), (&s2, false)] {
-            let d = floored.decide(state, 0.1, Some(1), exec, &mut rng).expect("acts");
+            let d = floored
+                .decide(state, 0.1, Some(VariantId::new(1)), exec, &mut rng)
+                .expect("acts");
             let want = if buys_with_floor { 1 } else { 0 };
             assert!(close(d.probabilities[want], 1.0), "{exec:?} {state:?} {d:?}");
-            assert_eq!(d.floor, Some(2.0));
-            let d = floored.decide(state, 0.1, Some(0), exec, &mut rng).expect("acts");
+            assert_eq!(price(&d), Some(2.0));
+            let d = floored
+                .decide(state, 0.1, Some(VariantId::new(0)), exec, &mut rng)
+                .expect("acts");
             assert!(close(d.probabilities[1], 1.0), "{exec:?} {state:?} {d:?}");
-            assert_eq!(d.floor, Some(0.0));
+            assert_eq!(price(&d), Some(0.0));
         }
         // Floor 20 buys nothing, and its start is worth nothing.
-        let d = floored.decide(&s1, 0.1, Some(2), exec, &mut rng).expect("acts");
+        let d = floored
+            .decide(&s1, 0.1, Some(VariantId::new(2)), exec, &mut rng)
+            .expect("acts");
         assert!(close(d.probabilities[0], 1.0) && close(d.expected_reward, 0.0), "{d:?}");
         // At β = 0 only stopping (or going and then stopping) is affordable:
         // every variant is worth 0, and the tie goes to the plain policy.
         let d = floored.act(&s0, 0.0, exec, &mut rng).expect("acts");
-        assert_eq!(d.floor, Some(0.0), "{d:?}");
+        assert_eq!(price(&d), Some(0.0), "{d:?}");
     }
 }
 
@@ -231,19 +240,19 @@ fn training_is_deterministic_for_a_seed() {
     }
     .check()
     .expect("valid");
-    let a = train(&batch, 2, &params, &mut ()).expect("trains");
-    let b = train(&batch, 2, &params, &mut ()).expect("trains");
-    assert_eq!((a.q, a.pi_b), (b.q, b.pi_b));
+    let a = train(&batch, names(2), &params, &mut ()).expect("trains");
+    let b = train(&batch, names(2), &params, &mut ()).expect("trains");
+    assert_eq!(a.policy, b.policy);
     let floored = TrainParams {
         floors: vec![1.0, 3.0],
         ..params.get().clone()
     }
     .check()
     .expect("valid");
-    let a = train(&batch, 2, &floored, &mut ()).expect("trains");
-    let b = train(&batch, 2, &floored, &mut ()).expect("trains");
-    assert_eq!(a.floored.len(), 2);
-    assert_eq!((a.q, a.pi_b, a.floored), (b.q, b.pi_b, b.floored));
+    let a = train(&batch, names(2), &floored, &mut ()).expect("trains");
+    let b = train(&batch, names(2), &floored, &mut ()).expect("trains");
+    assert_eq!(a.policy.variants().len(), 3);
+    assert_eq!(a.policy, b.policy);
 }
 
 #[test]
@@ -267,7 +276,7 @@ fn ftq_trades_reward_for_cost_by_lambda() {
 fn a_batch_missing_an_action_is_refused() {
     let batch = fig1_batch();
     let params = TrainParams::default().check().expect("valid");
-    let err = train(&batch, 3, &params, &mut ()).expect_err("action 2 is never logged");
+    let err = train(&batch, names(3), &params, &mut ()).expect_err("action 2 is never logged");
     assert_eq!(err, TrainError::UnseenAction { action: 2 });
 }
 
@@ -296,7 +305,7 @@ fn cross_fitting_solves_the_toy_problems_too() {
     assert!(close(d.expected_reward, 10.5), "{d:?}");
     // A fold without an action is refused.
     let checked = params.check().expect("valid");
-    let err = train(&fig1_batch(), 2, &checked, &mut ()).expect_err("one row per action");
+    let err = train(&fig1_batch(), names(2), &checked, &mut ()).expect_err("one row per action");
     assert!(matches!(err, TrainError::CrossFitFold { .. }), "{err}");
 }
 

@@ -4,7 +4,6 @@ use super::{Model, TrainingInfo};
 use crate::dataset::Batch;
 use crate::fitted_q::{Observer, train};
 use crate::params::TrainParams;
-use crate::policy::BudgetedPolicy;
 
 impl Model {
     /// Checks `params`, trains on `batch` and assembles the model with its
@@ -24,20 +23,10 @@ impl Model {
             Some(names) => names.clone(),
             None => (0..n_actions).map(|a| format!("a{a}")).collect(),
         };
-        let trained = train(batch, n_actions, &valid, observer)?;
+        let trained = train(batch, names.clone(), &valid, observer)?;
         let mut params = params;
         params.actions = Some(n_actions);
-        params.action_names = Some(names.clone());
-        let policy = BudgetedPolicy::new(
-            params.algo,
-            batch.state_dim,
-            names,
-            trained.grid,
-            params.lambda,
-            trained.q,
-            trained.pi_b,
-        )
-        .with_floors(trained.floored);
+        params.action_names = Some(names);
         Ok(Model {
             info: TrainingInfo {
                 bftq_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -46,7 +35,7 @@ impl Model {
                 data_summary: batch.summary(),
                 report: trained.report,
             },
-            policy,
+            policy: trained.policy,
         })
     }
 }

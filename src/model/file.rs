@@ -6,8 +6,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::record::{Record, RecordRef};
 use crate::dataset::Summary;
-use crate::fitted_q::{PolicyTargets, TrainReport};
+use crate::fitted_q::TrainReport;
 use crate::hash::fnv1a64;
 use crate::params::{Algorithm, TrainParams, budget_grid};
 use crate::policy::BudgetedPolicy;
@@ -59,7 +60,7 @@ pub struct TrainingInfo {
 }
 
 /// A trained model: its training record and its policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     pub info: TrainingInfo,
     pub policy: BudgetedPolicy,
@@ -73,11 +74,12 @@ impl Model {
             reason: format!("cannot encode: {reason}"),
         };
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
-        let mut policy = postcard::to_stdvec(&self.policy).map_err(|e| encode(e.to_string()))?;
-        let version = if self.policy.floored.is_empty() {
+        let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
+        let mut policy = postcard::to_stdvec(&record).map_err(|e| encode(e.to_string()))?;
+        let version = if floored.is_empty() {
             1
         } else {
-            let floored = postcard::to_stdvec(&self.policy.floored).map_err(|e| encode(e.to_string()))?;
+            let floored = postcard::to_stdvec(floored).map_err(|e| encode(e.to_string()))?;
             policy.extend_from_slice(&floored);
             2
         };
@@ -189,23 +191,24 @@ impl Model {
         let info: TrainingInfo =
             serde_json::from_slice(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
-        let (mut policy, rest): (BudgetedPolicy, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
+        let (record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
+        let mut floored = Vec::new();
         if version >= 2 {
-            let (floored, after): (Vec<_>, _) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            (floored, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
             if floored.is_empty() {
                 return Err(corrupt("format 2 without price floors".into()));
             }
-            policy.floored = floored;
-            if !after.is_empty() {
-                return Err(corrupt(format!("{} bytes after the policy", after.len())));
-            }
-        } else if !rest.is_empty() {
+        }
+        if !rest.is_empty() {
             return Err(corrupt(format!("{} bytes after the policy", rest.len())));
         }
+        let invalid = |reason| ModelError::Invalid {
+            path: path.clone(),
+            reason,
+        };
+        let policy = record.into_policy(floored).map_err(invalid)?;
         let model = Model { info, policy };
-        model
-            .validate()
-            .map_err(|reason| ModelError::Invalid { path, reason })?;
+        model.validate().map_err(invalid)?;
         Ok(model)
     }
 
@@ -219,62 +222,44 @@ impl Model {
             reason: format!("cannot encode: {e}"),
         };
         let mut h = crate::hash::Fnv64::default();
-        h.write(&postcard::to_stdvec(&self.policy).map_err(encode)?);
-        if !self.policy.floored.is_empty() {
-            h.write(&postcard::to_stdvec(&self.policy.floored).map_err(encode)?);
+        let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
+        h.write(&postcard::to_stdvec(&record).map_err(encode)?);
+        if !floored.is_empty() {
+            h.write(&postcard::to_stdvec(floored).map_err(encode)?);
         }
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
         h.write(self.info.data_fingerprint.as_bytes());
         Ok(format!("{:016x}", h.finish()))
     }
 
-    /// Checks that every part agrees with every other.
+    /// Checks that the policy agrees with its training settings (the
+    /// policy's own parts were checked when it was assembled).
     pub fn validate(&self) -> Result<(), String> {
         let p = &self.policy;
         let params = &self.info.params;
-        if p.state_dim == 0 {
-            return Err("state dimension 0".into());
-        }
-        let n = p.action_names.len();
-        if n == 0 {
-            return Err("no action".into());
-        }
-        if p.algorithm != params.algo {
+        if p.algorithm() != params.algo {
             return Err("the policy's algorithm differs from the training settings".into());
         }
-        let grid_ok = match p.algorithm {
-            Algorithm::Ftq => p.grid == crate::fitted_q::FTQ_GRID,
+        let grid_ok = match p.algorithm() {
+            Algorithm::Ftq => true,
             Algorithm::Bftq => {
                 params.budget_steps >= 2
                     && params.budget_max.is_finite()
                     && params.budget_max > 0.0
-                    && p.grid == budget_grid(params.budget_max, params.budget_steps)
+                    && p.grid() == budget_grid(params.budget_max, params.budget_steps)
             }
         };
         if !grid_ok {
             return Err("the budget grid disagrees with the training settings".into());
         }
-        if !p.lambda.is_finite() {
-            return Err("λ is not finite".into());
-        }
-        p.q.validate(p.state_dim, n, p.grid.len())?;
         params.check_floors().map_err(|e| e.to_string())?;
-        let floors: Vec<f64> = p.floored.iter().map(|v| v.floor).collect();
+        let floors = p.variants().iter().skip(1).map(|v| v.floor).collect::<Vec<_>>();
         if floors != params.floors {
             return Err(format!(
                 "the policy's price floors {floors:?} differ from the training settings' {:?}",
                 params.floors
             ));
         }
-        for v in &p.floored {
-            v.q.validate(p.state_dim, n, p.grid.len())?;
-            v.pi_b.validate(p.state_dim, p.grid.len(), PolicyTargets::width(n))?;
-        }
-        match (p.algorithm, &p.pi_b) {
-            (Algorithm::Bftq, Some(pi_b)) => pi_b.validate(p.state_dim, p.grid.len(), PolicyTargets::width(n)),
-            (Algorithm::Ftq, None) => Ok(()),
-            (Algorithm::Bftq, None) => Err("a BFTQ model without its π and b".into()),
-            (Algorithm::Ftq, Some(_)) => Err("an FTQ model with a π and b".into()),
-        }
+        Ok(())
     }
 }

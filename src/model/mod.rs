@@ -23,6 +23,7 @@
 
 mod build;
 mod file;
+mod record;
 
 pub use file::{FORMAT_VERSION, Model, ModelError, TrainingInfo};
 

@@ -1,6 +1,7 @@
 use super::*;
 use crate::fitted_q::tests::{fig3_batch, policy_of};
 use crate::params::TrainParams;
+use crate::policy::BudgetedPolicy;
 
 fn model() -> Model {
     model_with(Vec::new())
@@ -63,11 +64,20 @@ fn damaged_files_are_refused_with_the_reason() {
 
 #[test]
 fn inconsistent_models_are_refused() {
-    let mut m = model();
-    m.policy.action_names.push("extra".into());
-    let bytes = m.to_bytes().expect("encodes");
-    let e = Model::from_bytes(&bytes, "m").expect_err("refused");
-    assert!(matches!(e, ModelError::Invalid { .. }), "{e}");
+    // A policy whose parts disagree cannot be assembled.
+    let p = model().policy;
+    let mut names = p.action_names().to_vec();
+    names.push("extra".into());
+    let e = BudgetedPolicy::bftq(p.state_dim(), names, p.grid().to_vec(), p.variants().to_vec()).expect_err("refused");
+    assert!(e.contains("models for 3 actions"), "{e}");
+    let e = BudgetedPolicy::bftq(
+        p.state_dim(),
+        p.action_names().to_vec(),
+        vec![0.0],
+        p.variants().to_vec(),
+    )
+    .expect_err("refused");
+    assert!(e.contains("grid"), "{e}");
     let mut m = model();
     m.info.params.budget_steps = 11;
     let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
@@ -94,11 +104,12 @@ fn price_floors_make_a_format_2_file_and_come_back_whole() {
     let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
     assert!(e.to_string().contains("price floors"), "{e}");
     // Floors out of order are refused as training would refuse them.
-    let mut m = model_with(vec![1.0, 4.0]);
-    m.info.params.floors = vec![4.0, 1.0];
-    m.policy.floored.reverse();
-    let e = Model::from_bytes(&m.to_bytes().expect("encodes"), "m").expect_err("refused");
-    assert!(e.to_string().contains("increasing"), "{e}");
+    let p = model_with(vec![1.0, 4.0]).policy;
+    let mut variants = p.variants().to_vec();
+    variants[1..].reverse();
+    let e = BudgetedPolicy::bftq(p.state_dim(), p.action_names().to_vec(), p.grid().to_vec(), variants)
+        .expect_err("refused");
+    assert!(e.contains("increasing"), "{e}");
     // A format 2 header on a file without the variants is refused.
     let mut bytes = plain.to_bytes().expect("encodes");
     bytes[8..12].copy_from_slice(&2u32.to_le_bytes());

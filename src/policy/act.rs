@@ -1,11 +1,13 @@
-//! Acting: from a state and a budget to a [`Decision`].
+//! Deciding: from a state and a budget to a [`Decision`].
 
 use serde::{Deserialize, Serialize};
 
-use super::{Decision, PolicyError};
-use crate::fitted_q::{BudgetModel, PolicyTargets, QFunctions, QScratch, Variant, greedy, hull_points};
+use super::budgeted::Kind;
+use super::{
+    BudgetModel, BudgetedPolicy, Decision, Floor, PolicyError, PolicyTargets, QFunctions, QScratch, Variant, VariantId,
+    greedy, hull_points,
+};
 use crate::hull::{Feasibility, Hull, Mixture};
-use crate::params::Algorithm;
 use crate::rng::Rng;
 
 /// How a BFTQ policy decides.
@@ -21,217 +23,80 @@ pub enum Mode {
 
 kebab_enum_str!(Mode, Fitted => "fitted", Hull => "hull");
 
-/// A trained policy: Q-functions, and for BFTQ the fitted π and b.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BudgetedPolicy {
-    pub(crate) algorithm: Algorithm,
-    pub(crate) state_dim: usize,
-    pub(crate) action_names: Vec<String>,
-    /// The Q-functions' budget grid (a single 0 for FTQ).
-    pub(crate) grid: Vec<f64>,
-    pub(crate) lambda: f64,
-    pub(crate) q: QFunctions,
-    pub(crate) pi_b: Option<BudgetModel>,
-    /// BFTQ only: the price-floor variants, in increasing floor. Encoded
-    /// apart from the plain policy (model format 2), so that a model
-    /// without floors is the same bytes as before they existed; the serde
-    /// encoding of this type leaves them out ([`crate::model::Model::to_bytes`]
-    /// writes them).
-    #[serde(skip)]
-    pub(crate) floored: Vec<Variant>,
-}
-
 /// A probability below this is treated as "not played" when recovering a
 /// budget from the π/b model's probability-weighted budget.
 const TINY: f64 = 1e-9;
 
 impl BudgetedPolicy {
-    /// Assembles a policy; [`crate::model`] checks the parts of a loaded one.
-    pub fn new(
-        algorithm: Algorithm,
-        state_dim: usize,
-        action_names: Vec<String>,
-        grid: Vec<f64>,
-        lambda: f64,
-        q: QFunctions,
-        pi_b: Option<BudgetModel>,
-    ) -> Self {
-        BudgetedPolicy {
-            algorithm,
-            state_dim,
-            action_names,
-            grid,
-            lambda,
-            q,
-            pi_b,
-            floored: Vec::new(),
-        }
-    }
-
-    /// Adds price-floor variants (BFTQ, trained on the same batch and grid).
-    pub fn with_floors(mut self, floored: Vec<Variant>) -> Self {
-        self.floored = floored;
-        self
-    }
-
-    /// The price floors a decision can follow, by variant index: 0 (the
-    /// plain policy) first, then each variant's. A model trained without
-    /// floors has the single `[0]`.
-    pub fn floors(&self) -> Vec<f64> {
-        std::iter::once(0.0)
-            .chain(self.floored.iter().map(|v| v.floor))
-            .collect()
-    }
-
-    /// The variant index of the price floor `floor` (exact), or
-    /// [`PolicyError::NotAFloor`] when the model has no such floor.
-    pub fn floor_index(&self, floor: f64) -> Result<usize, PolicyError> {
-        let floors = self.floors();
-        floors
-            .iter()
-            .position(|&f| f == floor)
-            .ok_or(PolicyError::NotAFloor { floor, floors })
-    }
-
-    /// The floor of variant `i` (an index of [`BudgetedPolicy::floors`]).
-    fn floor_of(&self, i: usize) -> f64 {
-        i.checked_sub(1).map_or(0.0, |v| self.floored[v].floor)
-    }
-
-    /// The price-floor variants.
-    pub fn floored(&self) -> &[Variant] {
-        &self.floored
-    }
-
-    /// The algorithm that trained it.
-    pub fn algorithm(&self) -> Algorithm {
-        self.algorithm
-    }
-
-    /// State dimension.
-    pub fn state_dim(&self) -> usize {
-        self.state_dim
-    }
-
-    /// Action names, by index.
-    pub fn action_names(&self) -> &[String] {
-        &self.action_names
-    }
-
-    /// Number of actions.
-    pub fn n_actions(&self) -> usize {
-        self.action_names.len()
-    }
-
-    /// The fitted Q-functions.
-    pub fn q(&self) -> &QFunctions {
-        &self.q
-    }
-
-    /// The budget grid.
-    pub fn grid(&self) -> &[f64] {
-        &self.grid
-    }
-
-    /// The largest budget the policy distinguishes (larger ones are clamped).
-    pub fn budget_max(&self) -> f64 {
-        self.grid.last().copied().unwrap_or(0.0)
-    }
-
-    /// Checks a request's state and budget.
-    pub fn check(&self, state: &[f64], budget: f64) -> Result<(), PolicyError> {
-        if state.len() != self.state_dim {
-            return Err(PolicyError::StateLength {
-                expected: self.state_dim,
-                found: state.len(),
-            });
-        }
-        if let Some((index, &value)) = state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(PolicyError::StateNotFinite { index, value });
-        }
-        if !(budget.is_finite() && budget >= 0.0) {
-            return Err(PolicyError::Budget(budget));
-        }
-        Ok(())
-    }
-
     /// Decides at `state` with `budget`, drawing the action from `rng`: an
-    /// episode's first step ([`BudgetedPolicy::decide`] with no floor).
+    /// episode's first step ([`BudgetedPolicy::decide`] with no variant).
     pub fn act(&self, state: &[f64], budget: f64, mode: Mode, rng: &mut Rng) -> Result<Decision, PolicyError> {
         self.decide(state, budget, None, mode, rng)
     }
 
-    /// Decides at `state` with `budget` following the variant `floor` (an
-    /// index of [`BudgetedPolicy::floors`]), or, with `None`, as an
-    /// episode's first step: a model with price floors then solves each
-    /// variant's hull exactly (unfloored: the floor holds past the first
-    /// step) and plays the variant whose mixture earns most within the
-    /// budget (the cheapest when none is within it), which the decision's
-    /// `floor` names for the rest of the episode; a model without floors
-    /// decides with its plain policy.
+    /// Decides at `state` with `budget` following `variant`, or, with
+    /// `None`, as an episode's first step: a model with price floors then
+    /// solves each variant's hull exactly (unfloored: the floor holds past
+    /// the first step) and plays the variant whose mixture earns most within
+    /// the budget (the cheapest when none is within it), which the
+    /// decision's `floor` names for the rest of the episode; a model without
+    /// floors decides with its plain policy.
     ///
-    /// `floor` must be an index of [`BudgetedPolicy::floors`] (map a floor
-    /// value with [`BudgetedPolicy::floor_index`]), else
-    /// [`PolicyError::UnknownFloor`].
+    /// `variant` must be one of the model's ([`BudgetedPolicy::floors`];
+    /// map a floor's price with [`BudgetedPolicy::floor_index`]), else
+    /// [`PolicyError::UnknownFloor`]. An episode is best played with a
+    /// [`super::Stepper`], which keeps the budget, the step's draw and the
+    /// variant.
     pub fn decide(
         &self,
         state: &[f64],
         budget: f64,
-        floor: Option<usize>,
+        variant: Option<VariantId>,
         mode: Mode,
         rng: &mut Rng,
     ) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
-        if let Some(index) = floor.filter(|&i| i > self.floored.len()) {
+        let count = self.floors().len();
+        if let Some(v) = variant.filter(|v| v.index() >= count) {
             return Err(PolicyError::UnknownFloor {
-                index,
-                count: self.floored.len() + 1,
+                index: v.index(),
+                count,
             });
         }
         let clamped = budget > self.budget_max();
         let beta = budget.min(self.budget_max());
-        let mut d = match floor {
-            _ if self.algorithm == Algorithm::Ftq => return Ok(self.greedy_decision(state, budget)),
-            None if !self.floored.is_empty() => self.first_step(state, beta, rng),
-            None | Some(0) => self.follow(&self.q, self.pi_b.as_ref(), 0.0, state, beta, mode, rng),
-            Some(i) => {
-                let v = &self.floored[i - 1];
-                self.follow(&v.q, Some(&v.pi_b), v.floor, state, beta, mode, rng)
+        let variants = match &self.kind {
+            Kind::Ftq { lambda, q } => return Ok(self.greedy_decision(q, *lambda, state, budget)),
+            Kind::Bftq { variants } => variants,
+        };
+        let (mut d, chosen) = match variant {
+            None if variants.len() > 1 => self.first_step(variants, state, beta, rng),
+            _ => {
+                let chosen = variant.unwrap_or(VariantId::PLAIN);
+                (self.follow(&variants[chosen.index()], state, beta, mode, rng), chosen)
             }
         };
-        if !self.floored.is_empty() {
-            let i = floor.unwrap_or(d.variant);
-            d.variant = i;
-            d.floor = Some(self.floor_of(i));
+        if variants.len() > 1 {
+            d.floor = Some(Floor {
+                variant: chosen,
+                price: variants[chosen.index()].floor,
+            });
         }
         d.budget_clamped = clamped;
         Ok(d)
     }
 
     /// One variant's decision at `beta` (at most the top of the grid).
-    #[allow(clippy::too_many_arguments)]
-    fn follow(
-        &self,
-        q: &QFunctions,
-        pi_b: Option<&BudgetModel>,
-        floor: f64,
-        state: &[f64],
-        beta: f64,
-        mode: Mode,
-        rng: &mut Rng,
-    ) -> Decision {
+    fn follow(&self, v: &Variant, state: &[f64], beta: f64, mode: Mode, rng: &mut Rng) -> Decision {
         // The fitted mode first reads π and b, and the Q-functions only of
         // the actions it plays, at the grid budgets around their next
         // budgets: when one of those points costs at most β by Q_c, SOLVE
         // would find the budget feasible, and no other prediction is needed.
-        let mut fitted = match (pi_b, mode) {
-            (Some(pi_b), Mode::Fitted) => Some(self.fitted_mixture(q, pi_b, state, beta)),
-            _ => None,
-        };
+        let mut fitted = (mode == Mode::Fitted).then(|| self.fitted_mixture(&v.q, &v.pi_b, state, beta));
         if let Some(m) = fitted.take_if(|m| m.cheapest <= beta) {
             return self.fitted_decision(m, beta, rng);
         }
-        let q_block = self.predict(q, state);
+        let q_block = self.predict(&v.q, state);
         // SOLVE finds no feasible mixture exactly when every point of the
         // hull, whose cheapest point is the cheapest of all, costs more than
         // β: the fitted mode needs no hull to know it.
@@ -242,7 +107,7 @@ impl BudgetedPolicy {
             (Some(m), false) => self.fitted_decision(m, beta, rng),
             _ => {
                 let mut hull = self.hull(&q_block);
-                hull.price_floor(floor);
+                hull.price_floor(v.floor);
                 let mixture = hull.solve(beta);
                 debug_assert_eq!(infeasible, mixture.feasibility == Feasibility::Infeasible);
                 self.hull_decision(&mixture, beta, mode, rng)
@@ -254,10 +119,10 @@ impl BudgetedPolicy {
 
     /// An episode's first step with price floors: every variant's whole
     /// hull solved at `beta`, the best within it played.
-    fn first_step(&self, state: &[f64], beta: f64, rng: &mut Rng) -> Decision {
-        let solved: Vec<Mixture> = std::iter::once(&self.q)
-            .chain(self.floored.iter().map(|v| &v.q))
-            .map(|q| self.hull(&self.predict(q, state)).solve(beta))
+    fn first_step(&self, variants: &[Variant], state: &[f64], beta: f64, rng: &mut Rng) -> (Decision, VariantId) {
+        let solved: Vec<Mixture> = variants
+            .iter()
+            .map(|v| self.hull(&self.predict(&v.q, state)).solve(beta))
             .collect();
         let feasible = |m: &Mixture| m.feasibility != Feasibility::Infeasible;
         // A feasible mixture beats an infeasible one; then the most reward,
@@ -272,8 +137,7 @@ impl BudgetedPolicy {
         });
         let mut d = self.hull_decision(&solved[i], beta, Mode::Hull, rng);
         d.infeasible = !feasible(&solved[i]);
-        d.variant = i;
-        d
+        (d, VariantId::new(i))
     }
 
     /// Every action at every grid budget, by `q`, at one state.
@@ -296,6 +160,7 @@ impl BudgetedPolicy {
         Hull::build(&mut points)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn decision(
         &self,
         action: usize,
@@ -303,6 +168,7 @@ impl BudgetedPolicy {
         next_budgets: Vec<f64>,
         budget: f64,
         mode: &'static str,
+        (expected_reward, expected_cost): (f64, f64),
     ) -> Decision {
         Decision {
             action,
@@ -310,26 +176,23 @@ impl BudgetedPolicy {
             next_budget: next_budgets[action],
             probabilities,
             next_budgets,
-            expected_reward: 0.0,
-            expected_cost: 0.0,
+            expected_reward,
+            expected_cost,
             infeasible: false,
             budget_clamped: false,
             budget_used: budget,
-            mode: mode.into(),
+            mode,
             floor: None,
-            variant: 0,
         }
     }
 
-    fn greedy_decision(&self, state: &[f64], budget: f64) -> Decision {
-        let q_block = self.predict(&self.q, state);
-        let a = greedy(&q_block, self.lambda);
+    fn greedy_decision(&self, q: &QFunctions, lambda: f64, state: &[f64], budget: f64) -> Decision {
+        let q_block = self.predict(q, state);
+        let a = greedy(&q_block, lambda);
         let mut p = vec![0.0; self.n_actions()];
         p[a] = 1.0;
-        let mut d = self.decision(a, p, vec![budget; self.n_actions()], budget, "greedy");
-        d.expected_reward = q_block[2 * a];
-        d.expected_cost = q_block[2 * a + 1];
-        d
+        let estimates = (q_block[2 * a], q_block[2 * a + 1]);
+        self.decision(a, p, vec![budget; self.n_actions()], budget, "greedy", estimates)
     }
 
     /// Exact SOLVE: sample an end of the mixture, pass that end's budget.
@@ -348,10 +211,7 @@ impl BudgetedPolicy {
             .map(|(&p, &m)| budget_from_mass(p, m, beta))
             .collect();
         next[end.action] = end.budget;
-        let mut d = self.decision(end.action, p, next, beta, mode.as_str());
-        d.expected_reward = m.q_r();
-        d.expected_cost = m.q_c();
-        d
+        self.decision(end.action, p, next, beta, mode.as_str(), (m.q_r(), m.q_c()))
     }
 
     /// π and b read at the two grid budgets around `beta`, mixed linearly:
@@ -408,10 +268,7 @@ impl BudgetedPolicy {
     /// Draws the action of a fitted mixture.
     fn fitted_decision(&self, m: FittedMixture, beta: f64, rng: &mut Rng) -> Decision {
         let action = rng.categorical(&m.p);
-        let mut d = self.decision(action, m.p, m.next, beta, "fitted");
-        d.expected_reward = m.reward;
-        d.expected_cost = m.cost;
-        d
+        self.decision(action, m.p, m.next, beta, "fitted", (m.reward, m.cost))
     }
 
     /// The grid interval holding `beta`: index `j` and weight `w` of `j + 1`.

@@ -1,7 +1,11 @@
-//! The budgeted policy: `act(state, budget) -> Decision`, and
-//! `decide(state, budget, floor)` for models with price floors: an
-//! episode's first step (no floor) solves every variant's hull and picks
-//! the variant, whose index the decision carries; later steps pass it back.
+//! The budgeted policy, everything serving needs and nothing of training:
+//! `decide(state, budget) -> Decision`, the Q-functions and the fitted π
+//! and b it reads, and the [`Stepper`] that plays an episode's budget chain.
+//!
+//! A policy is FTQ's greedy one or BFTQ's with its price-floor variants
+//! ([`Kind`]), checked whole when assembled. Models with price floors: an
+//! episode's first step (no variant) solves every variant's hull and picks
+//! the variant, which the decision's `floor` names and later steps follow.
 //!
 //! Two execution modes. `fitted` (the default) reads the fitted π and b
 //! (paper eq. 9-10), interpolating between the two grid budgets around the
@@ -10,10 +14,20 @@
 //! model answers with its greedy action in both modes.
 
 mod act;
+mod budget_model;
+mod budgeted;
 mod decision;
+mod q;
+mod stepper;
+mod variant;
 
-pub use act::{BudgetedPolicy, Mode};
-pub use decision::Decision;
+pub use act::Mode;
+pub use budget_model::BudgetModel;
+pub use budgeted::{BudgetedPolicy, Kind};
+pub use decision::{Decision, Floor, VariantId};
+pub use q::{QFunctions, QScratch, hull_points};
+pub use stepper::Stepper;
+pub use variant::{FTQ_GRID, PolicyTargets, Variant, greedy};
 
 use thiserror::Error;
 

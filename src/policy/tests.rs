@@ -104,13 +104,10 @@ fn a_decision_serializes_every_field_once_in_order() {
         .act(&one_hot(0, 1), 0.5, Mode::Fitted, &mut Rng::new(3))
         .expect("acts");
     let json = serde_json::to_string(&d).expect("serializes");
-    // Deserialize wants every field: one left out of serialize_fields fails here.
-    let back: Decision = serde_json::from_str(&json).expect("reads back");
-    assert_eq!(back, d);
     let value: serde_json::Value = serde_json::from_str(&json).expect("json");
     let keys: Vec<&str> = value.as_object().expect("object").keys().map(String::as_str).collect();
     // A model without price floors has no `floor` to tell.
-    assert_eq!(keys.len(), Decision::FIELDS - 1);
+    assert_eq!(keys.len(), 11, "{json}");
     assert!(json.starts_with("{\"action\":"), "{json}");
     assert!(json.ends_with("\"mode\":\"fitted\"}"), "{json}");
     let p = policy_of(
@@ -121,70 +118,79 @@ fn a_decision_serializes_every_field_once_in_order() {
         },
     );
     let d = p
-        .decide(&one_hot(0, 1), 0.5, Some(1), Mode::Fitted, &mut Rng::new(3))
+        .decide(
+            &one_hot(0, 1),
+            0.5,
+            Some(VariantId::new(1)),
+            Mode::Fitted,
+            &mut Rng::new(3),
+        )
         .expect("acts");
+    assert_eq!(
+        d.floor,
+        Some(Floor {
+            variant: VariantId::new(1),
+            price: 20.0
+        })
+    );
     let json = serde_json::to_string(&d).expect("serializes");
-    let back: Decision = serde_json::from_str(&json).expect("reads back");
-    assert_eq!((back.floor, d.variant), (Some(20.0), 1));
-    assert_eq!(Decision { variant: 1, ..back }, d);
     let value: serde_json::Value = serde_json::from_str(&json).expect("json");
-    assert_eq!(value.as_object().expect("object").len(), Decision::FIELDS);
+    assert_eq!(value.as_object().expect("object").len(), 12);
+    // The variant is the model's business; the JSON names its price.
     assert!(json.ends_with("\"floor\":20.0}"), "{json}");
 }
 
-/// The act answers are written by hand (`Decision::write_fields`): the
-/// same bytes as serde_json gives from `Serialize`, for decisions of every
-/// kind (fitted, hull, infeasible, clamped, with and without a floor, FTQ's
-/// greedy ones) and for names that need escaping.
 #[test]
-fn decisions_are_written_by_hand_as_serde_json_writes_them() {
-    fn by_hand(d: &Decision) -> String {
-        let mut out = Vec::new();
-        let mut o = crate::json::Object::new(&mut out);
-        d.write_fields(&mut o);
-        o.end();
-        String::from_utf8(out).expect("utf-8")
-    }
-    let plain = policy_of(&fig1_batch(), exact(1.0));
-    let floored = policy_of(
+fn a_variant_the_model_does_not_have_is_refused() {
+    let p = policy_of(
         &fig1_batch(),
         TrainParams {
             floors: vec![20.0],
             ..exact(1.0)
         },
     );
-    let ftq = policy_of(
-        &fig1_batch(),
-        TrainParams {
-            algo: crate::params::Algorithm::Ftq,
-            lambda: 2.0,
-            ..exact(1.0)
-        },
+    assert_eq!(p.floor_index(20.0), Ok(VariantId::new(1)));
+    assert!(matches!(p.floor_index(3.0), Err(PolicyError::NotAFloor { .. })));
+    assert_eq!(
+        p.decide(&[0.0], 0.5, Some(VariantId::new(2)), Mode::Hull, &mut Rng::new(0)),
+        Err(PolicyError::UnknownFloor { index: 2, count: 2 })
     );
-    let mut rng = Rng::new(5);
-    let mut written = 0;
-    for (p, floors) in [
-        (&plain, vec![None]),
-        (&floored, vec![None, Some(0), Some(1)]),
-        (&ftq, vec![None]),
-    ] {
-        for mode in [Mode::Fitted, Mode::Hull] {
-            for (s, budget) in [0.0, 0.5, 1.0]
-                .into_iter()
-                .flat_map(|s| [0.0, 0.05, 0.3, 0.5, 0.99, 2.0].map(|b| (s, b)))
-            {
-                for &floor in &floors {
-                    let mut d = p.decide(&[s], budget, floor, mode, &mut rng).expect("acts");
-                    assert_eq!(by_hand(&d), serde_json::to_string(&d).expect("serializes"));
-                    d.action_name = "a \"quoted\" name\n, déjà".into();
-                    d.expected_cost = f64::NAN;
-                    assert_eq!(by_hand(&d), serde_json::to_string(&d).expect("serializes"));
-                    written += 1;
-                }
-            }
+}
+
+/// One episode played twice by [`Stepper`]s with the same seed decides the
+/// same at every step, whatever was drawn in between; step `k` draws from
+/// stream `k` of the seed.
+#[test]
+fn a_stepper_draws_step_k_from_stream_k() {
+    let p = policy_of(&fig3_batch(), exact(5.0));
+    let states = [one_hot(0, 3), one_hot(2, 3), one_hot(0, 3)];
+    let play = |seed| {
+        let mut stepper = Stepper::new(2.5, seed);
+        let mut chain = Vec::new();
+        for s in &states {
+            let d = stepper.decide(&p, s, Mode::Hull).expect("acts");
+            assert_eq!(
+                d,
+                p.decide(
+                    s,
+                    stepper.budget(),
+                    None,
+                    Mode::Hull,
+                    &mut Rng::stream(seed, stepper.step())
+                )
+                .expect("acts")
+            );
+            chain.push((d.action, stepper.budget()));
+            stepper.advance(&d);
         }
-    }
-    assert_eq!(written, 2 * 18 * (1 + 3 + 1));
+        (chain, stepper.step())
+    };
+    let (a, steps) = play(11);
+    assert_eq!(steps, 3);
+    assert_eq!(a, play(11).0);
+    // The chain: each step is decided with the budget the last one passed on.
+    let seeds_differ = (0..40).any(|seed| play(seed).0 != a);
+    assert!(seeds_differ, "the seed never changed a draw");
 }
 
 /// The fitted mode predicts the Q-functions of the actions it plays only,
@@ -210,8 +216,7 @@ fn fitted_decisions_value_their_mixture_as_the_full_prediction_does() {
         let budget = [0.0, 0.01, 0.05, 0.12, 0.3, 0.77][i % 6];
         let d = p.act(&state, budget, Mode::Fitted, &mut rng).expect("acts");
         let mut q = Vec::new();
-        p.q()
-            .predict(&state, 2, &grid, &mut q, &mut crate::fitted_q::QScratch::default());
+        p.q().predict(&state, 2, &grid, &mut q, &mut QScratch::default());
         let none_within = !q.chunks_exact(2).any(|x| x[1] <= budget);
         assert_eq!(d.infeasible, none_within, "{state:?} {budget}: {d:?}");
         if d.infeasible {

@@ -27,10 +27,6 @@ impl EpisodeId {
         EpisodeId(bits)
     }
 
-    pub(crate) fn bits(self) -> u128 {
-        self.0
-    }
-
     /// Which of `n` shards holds this id (the bits are random, so the low
     /// ones spread evenly).
     pub(crate) fn shard(self, n: usize) -> usize {

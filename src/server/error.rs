@@ -37,6 +37,7 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::domain::EpisodeId;
+use super::store::StoreError;
 use crate::policy::PolicyError;
 
 /// Every way a request can fail.
@@ -154,6 +155,26 @@ impl From<PolicyError> for ApiError {
             PolicyError::UnknownFloor { .. } | PolicyError::NotAFloor { .. } => {
                 ApiError::invalid("floor", None, e.to_string())
             }
+        }
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::UnknownEpisode(id) => ApiError::UnknownEpisode(id.to_string()),
+            StoreError::EpisodeEnded(id) => ApiError::EpisodeEnded(id),
+            StoreError::StepConflict {
+                expected,
+                found,
+                message,
+            } => ApiError::StepConflict {
+                expected,
+                found,
+                message,
+            },
+            StoreError::TooManyEpisodes(max) => ApiError::TooManyEpisodes(max),
+            StoreError::Policy(e) => e.into(),
         }
     }
 }

@@ -46,25 +46,6 @@ fn json_answer(body: Vec<u8>) -> Response {
         .into_response()
 }
 
-/// An answer that writes its own JSON ([`crate::json::Object`]): the act
-/// answers, for less than serde costs. Each one's tests check its bytes
-/// against what serde_json writes from the same fields.
-pub(crate) trait WriteJson {
-    fn write_json(&self, out: &mut Vec<u8>);
-}
-
-/// A [`WriteJson`] answer.
-#[derive(Debug)]
-pub(crate) struct Written<T>(pub T);
-
-impl<T: WriteJson> IntoResponse for Written<T> {
-    fn into_response(self) -> Response {
-        let mut body = Vec::with_capacity(ANSWER_CAPACITY);
-        self.0.write_json(&mut body);
-        json_answer(body)
-    }
-}
-
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
     type Rejection = ApiError;
 

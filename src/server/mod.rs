@@ -21,6 +21,7 @@
 //!
 //! [`BudgetedPolicy`]: crate::policy::BudgetedPolicy
 
+mod answer;
 mod config;
 mod domain;
 mod error;
@@ -35,7 +36,7 @@ pub use domain::{Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
 pub use state::{AppState, Shared};
-pub use store::{ActInput, Acted, EpisodeStore, EpisodeView, StoreConfig};
+pub use store::{Acted, Clock, EpisodeStore, EpisodeView, ManualClock, StoreConfig, StoreError, SystemClock};
 
 use std::future::{Future, IntoFuture};
 use std::io::Write;

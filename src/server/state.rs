@@ -5,16 +5,13 @@ use std::ops::Deref;
 use std::sync::Arc;
 
 use axum::body::Bytes;
-use serde::Serialize;
 
+use super::answer::ModelView;
 use super::config::{ServerError, Settings};
 use super::metrics::{Metrics, ModelLabels};
-use super::store::{EpisodeStore, StoreConfig};
-use crate::dataset::Summary;
+use super::store::{Clock, EpisodeStore, StoreConfig, SystemClock};
 use crate::model::Model;
-use crate::params::{Algorithm, BudgetMode};
-use crate::policy::{BudgetedPolicy, Mode};
-use crate::regressor::ForestParams;
+use crate::policy::BudgetedPolicy;
 
 /// The server's shared state: cloning it is one reference count.
 #[derive(Debug, Clone)]
@@ -42,18 +39,25 @@ impl Deref for AppState {
 impl AppState {
     /// Checks `settings` and prepares to serve `model`.
     pub fn new(model: Model, settings: Settings) -> Result<AppState, ServerError> {
+        Self::with_clock(model, settings, Arc::new(SystemClock))
+    }
+
+    /// The same, with episodes expiring by `clock` (tests advance a
+    /// [`super::ManualClock`] instead of sleeping).
+    pub fn with_clock(model: Model, settings: Settings, clock: Arc<dyn Clock>) -> Result<AppState, ServerError> {
         settings.check()?;
         let fingerprint = model.fingerprint()?;
         let view = ModelView::new(&model, &fingerprint, settings.mode);
         let model_json = serde_json::to_vec(&view)
             .map_err(|e| ServerError::Config(format!("cannot render the model description: {e}")))?;
-        let store = EpisodeStore::new(
+        let store = EpisodeStore::with_clock(
             StoreConfig {
                 ttl: settings.episode_ttl,
                 max_episodes: settings.max_episodes,
                 sweep_every: settings.sweep_every,
             },
             &fingerprint,
+            clock,
         );
         let paths: Vec<&'static str> = super::routes::table().iter().map(|(_, path)| *path).collect();
         let labels = ModelLabels {
@@ -87,76 +91,5 @@ impl Shared {
     /// The episode store.
     pub fn store(&self) -> &EpisodeStore {
         &self.store
-    }
-}
-
-/// `GET /v1/model`.
-#[derive(Debug, Serialize)]
-struct ModelView<'a> {
-    model_version: &'a str,
-    fingerprint: &'a str,
-    state_dim: usize,
-    actions: &'a [String],
-    budget_grid: &'a [f64],
-    budget_max: f64,
-    /// Models with price floors only: the floors a decision can follow.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    price_floors: Option<Vec<f64>>,
-    algorithm: Algorithm,
-    gamma: f64,
-    gamma_c: f64,
-    lambda: f64,
-    /// The execution mode of every decision of this server.
-    mode: Mode,
-    training: TrainingView<'a>,
-}
-
-#[derive(Debug, Serialize)]
-struct TrainingView<'a> {
-    bftq_version: &'a str,
-    iterations: usize,
-    converged: bool,
-    total_seconds: f64,
-    /// Bellman residuals of Q_r and Q_c at the last iteration.
-    final_residual_r: Option<f64>,
-    final_residual_c: Option<f64>,
-    data_fingerprint: &'a str,
-    data_summary: &'a Summary,
-    budget_mode: BudgetMode,
-    regressor: &'a ForestParams,
-    seed: u64,
-}
-
-impl<'a> ModelView<'a> {
-    fn new(model: &'a Model, fingerprint: &'a str, mode: Mode) -> Self {
-        let (info, policy) = (&model.info, &model.policy);
-        let last = info.report.iterations.last();
-        ModelView {
-            model_version: fingerprint,
-            fingerprint,
-            state_dim: policy.state_dim(),
-            actions: policy.action_names(),
-            budget_grid: policy.grid(),
-            budget_max: policy.budget_max(),
-            price_floors: (!policy.floored().is_empty()).then(|| policy.floors()),
-            algorithm: policy.algorithm(),
-            gamma: info.params.gamma,
-            gamma_c: info.params.gamma_c,
-            lambda: info.params.lambda,
-            mode,
-            training: TrainingView {
-                bftq_version: &info.bftq_version,
-                iterations: info.report.iterations.len(),
-                converged: info.report.converged,
-                total_seconds: info.report.total_s,
-                final_residual_r: last.map(|r| r.residual_r),
-                final_residual_c: last.map(|r| r.residual_c),
-                data_fingerprint: &info.data_fingerprint,
-                data_summary: &info.data_summary,
-                budget_mode: info.params.budget_mode,
-                regressor: &info.params.regressor,
-                seed: info.params.seed,
-            },
-        }
     }
 }

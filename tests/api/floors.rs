@@ -6,7 +6,7 @@ use std::sync::OnceLock;
 use bftq::env::{Env, World, generate};
 use bftq::model::Model;
 use bftq::params::TrainParams;
-use bftq::policy::Mode;
+use bftq::policy::{Mode, Stepper, VariantId};
 use bftq::rng::Rng;
 use bftq::server::Settings;
 use reqwest::StatusCode;
@@ -47,19 +47,18 @@ async fn an_episode_keeps_the_floor_its_first_step_picked() {
     let mut picked = std::collections::BTreeSet::new();
     for (seed, budget) in [(1u64, 0.05), (2, 0.1), (3, 0.2), (4, 0.6)] {
         let id = app.create_episode(budget, Some(seed)).await;
-        let (mut state, mut b) = (vec![0.0, 0.0], budget);
-        let first = policy
-            .decide(&state, b, None, Mode::Fitted, &mut Rng::stream(seed, 0))
-            .unwrap();
-        picked.insert(first.variant);
+        let mut state = vec![0.0, 0.0];
+        // The library's episode: the first step picks the variant, the
+        // later ones follow it.
+        let mut stepper = Stepper::new(budget, seed);
+        let first = stepper.decide(policy, &state, Mode::Fitted).unwrap();
+        let first_floor = first.floor.unwrap();
+        picked.insert(first_floor.variant);
         for (step, next_state) in [[0.0, 0.0], [0.3, 0.1], [0.5, 0.6]].into_iter().enumerate() {
             let answer = app.act(&id, &state, None).await;
             assert_eq!(answer.status, StatusCode::OK, "{}", answer.body);
-            // The library's decision for this step: the first one picks the
-            // variant, the later ones follow it.
-            let floor = (step > 0).then_some(first.variant);
-            let mut rng = Rng::stream(seed, step as u64);
-            let want = policy.decide(&state, b, floor, Mode::Fitted, &mut rng).unwrap();
+            let want = stepper.decide(policy, &state, Mode::Fitted).unwrap();
+            assert_eq!(want.floor, Some(first_floor));
             for (key, value) in fields(&want).as_object().unwrap() {
                 assert_eq!(
                     &answer.body[key], value,
@@ -67,11 +66,11 @@ async fn an_episode_keeps_the_floor_its_first_step_picked() {
                     answer.body
                 );
             }
-            assert_eq!(answer.body["floor"].as_f64(), Some(policy.floors()[first.variant]));
+            assert_eq!(answer.body["floor"].as_f64(), Some(first_floor.price));
             // The first step solves every variant's hull.
             let mode = if step == 0 { "hull" } else { "fitted" };
             assert_eq!(answer.body["mode"], mode, "{}", answer.body);
-            b = want.next_budget;
+            stepper.advance(&want);
             state = next_state.to_vec();
         }
     }
@@ -95,7 +94,13 @@ async fn a_stateless_act_follows_the_floor_it_is_given() {
             .await;
         assert_eq!(answer.status, StatusCode::OK, "{}", answer.body);
         let want = policy
-            .decide(&state, 0.1, Some(i), Mode::Fitted, &mut Rng::stream(9, 0))
+            .decide(
+                &state,
+                0.1,
+                Some(VariantId::new(i)),
+                Mode::Fitted,
+                &mut Rng::stream(9, 0),
+            )
             .unwrap();
         assert_eq!(answer.body["probabilities"], fields(&want)["probabilities"]);
         assert_eq!(answer.body["floor"].as_f64(), Some(floor));
@@ -109,7 +114,12 @@ async fn a_stateless_act_follows_the_floor_it_is_given() {
         let want = policy
             .decide(&state, 0.1, None, Mode::Fitted, &mut Rng::stream(9, 0))
             .unwrap();
-        assert_eq!(answer.body["floor"].as_f64(), want.floor, "{}", answer.body);
+        assert_eq!(
+            answer.body["floor"].as_f64(),
+            want.floor.map(|f| f.price),
+            "{}",
+            answer.body
+        );
         assert_eq!(answer.body["mode"], "hull");
     }
     for bad in [json!(2.0), json!(-1.0), json!("1")] {

@@ -62,7 +62,12 @@ async fn script(out: &mut String, label: &str, model: Model, mode: Mode) {
         for (step, state) in walk.iter().enumerate() {
             let a = raw(&app, &path, json!({ "state": state, "step": step })).await;
             // Ids are drawn by the server: the line keeps what follows the id.
-            writeln!(out, "{label} episode seed={seed} budget={budget} step={step} {}", a.replace(&id, "ID")).unwrap();
+            writeln!(
+                out,
+                "{label} episode seed={seed} budget={budget} step={step} {}",
+                a.replace(&id, "ID")
+            )
+            .unwrap();
         }
         let last = walk.len() - 1;
         let retry = raw(&app, &path, json!({ "state": walk[last], "step": last })).await;
@@ -70,7 +75,12 @@ async fn script(out: &mut String, label: &str, model: Model, mode: Mode) {
     }
     for (seed, budget) in [(0u64, 0.0), (5, 0.1), (6, 0.3), (u64::MAX, 3.0)] {
         for state in [[0.0, 0.0], [2.5, 1.75], [4.0, 3.6]] {
-            let a = raw(&app, "/v1/act", json!({ "state": state, "budget": budget, "seed": seed })).await;
+            let a = raw(
+                &app,
+                "/v1/act",
+                json!({ "state": state, "budget": budget, "seed": seed }),
+            )
+            .await;
             writeln!(out, "{label} act seed={seed} budget={budget} state={state:?} {a}").unwrap();
         }
     }

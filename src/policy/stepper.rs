@@ -1,0 +1,93 @@
+//! One episode's budget chain, played the same way everywhere: by
+//! `bftq eval`, by the server's episodes and by any controller that keeps
+//! its own.
+
+use super::{BudgetedPolicy, Decision, Mode, PolicyError, VariantId};
+use crate::rng::Rng;
+
+/// An episode's state between decisions: the budget the next step is
+/// decided with, the step number, the seed, and (models with price floors)
+/// the variant its first step picked.
+///
+/// The draw of step `k` comes from stream `k` of the seed
+/// ([`Rng::stream`]`(seed, k)`), so the same seed and the same states give
+/// the same actions and budgets in any process, whatever else drew random
+/// numbers in between. A stateless act with seed `s` decides as step 0 of
+/// an episode with seed `s`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepper {
+    seed: u64,
+    step: u64,
+    budget: f64,
+    /// The variant to follow: none until a model with floors picks one.
+    variant: Option<VariantId>,
+    /// The price of the last decision's floor (models with floors).
+    floor: Option<f64>,
+}
+
+impl Stepper {
+    /// The first step of an episode with `budget` and `seed`.
+    pub fn new(budget: f64, seed: u64) -> Self {
+        Stepper {
+            seed,
+            step: 0,
+            budget,
+            variant: None,
+            floor: None,
+        }
+    }
+
+    /// The same step, following `variant` instead of letting the step pick
+    /// one (a stateless act that continues an episode of a model with
+    /// floors).
+    pub fn following(self, variant: Option<VariantId>) -> Self {
+        Stepper { variant, ..self }
+    }
+
+    /// The budget the next step is decided with.
+    pub fn budget(&self) -> f64 {
+        self.budget
+    }
+
+    /// The next step (the number of steps played).
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// The episode's seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The price floor its first step picked (models with floors), once played.
+    pub fn floor(&self) -> Option<f64> {
+        self.floor
+    }
+
+    /// The variant later steps follow (models with floors, once picked).
+    pub fn variant(&self) -> Option<VariantId> {
+        self.variant
+    }
+
+    /// The generator of this step's draw.
+    pub fn rng(&self) -> Rng {
+        Rng::stream(self.seed, self.step)
+    }
+
+    /// This step's decision at `state`; the stepper is unchanged (a retry
+    /// of the step decides the same).
+    pub fn decide(&self, policy: &BudgetedPolicy, state: &[f64], mode: Mode) -> Result<Decision, PolicyError> {
+        policy.decide(state, self.budget, self.variant(), mode, &mut self.rng())
+    }
+
+    /// Moves on after `decision` was played: its budget for the sampled
+    /// action, the next step, and the variant the first step picked.
+    pub fn advance(&mut self, decision: &Decision) {
+        self.budget = decision.next_budget;
+        self.step += 1;
+        if let Some(floor) = decision.floor {
+            self.variant.get_or_insert(floor.variant);
+            self.floor = Some(floor.price);
+        }
+    }
+}

@@ -1,0 +1,189 @@
+//! One episode's state machine: its budget chain (a [`Stepper`]), the last
+//! act's inputs for retries, and its lifetime.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime};
+
+use super::StoreError;
+use crate::policy::{Decision, PolicyError, Stepper};
+use crate::server::domain::EpisodeId;
+
+/// An episode as `GET /v1/episodes/{id}` shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeView {
+    pub episode_id: EpisodeId,
+    /// The budget the next act is decided with.
+    pub budget: f64,
+    /// The next step (the number of acts so far).
+    pub step: u64,
+    pub ended: bool,
+    pub seed: u64,
+    /// The fingerprint of the model the episode runs on.
+    pub model_version: Arc<str>,
+    pub created_at: SystemTime,
+    pub last_used_at: SystemTime,
+    /// Models with price floors only: the floor the first step picked,
+    /// which every later step follows.
+    pub floor: Option<f64>,
+}
+
+/// One act: the budget it was decided with, its step and the decision.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Acted {
+    /// The episode's budget before this act.
+    pub budget: f64,
+    /// 0-based.
+    pub step: u64,
+    pub decision: Decision,
+    /// A retry of the last step: the same decision again, not a new one.
+    pub retry: bool,
+}
+
+/// The last act, to answer a retry of its step by deciding it again from
+/// the same inputs: an episode keeps no decision.
+#[derive(Debug)]
+struct Last {
+    /// The stepper as it was before the act.
+    before: Stepper,
+    state: Vec<f64>,
+}
+
+#[derive(Debug)]
+pub(super) struct Episode {
+    stepper: Stepper,
+    model_version: Arc<str>,
+    created_at: SystemTime,
+    /// When it was created and last used, by the monotonic clock: the
+    /// wall-clock time of the last use is `created_at` plus their
+    /// difference, so a use reads one clock, not two.
+    created: Instant,
+    last_used: Instant,
+    pub(super) ended: bool,
+    /// Removed from the store (expired or forgotten): an act that found the
+    /// entry just before must not use it.
+    pub(super) gone: bool,
+    last: Option<Last>,
+}
+
+impl Episode {
+    pub(super) fn new(stepper: Stepper, model_version: Arc<str>, now: Instant, wall: SystemTime) -> Self {
+        Episode {
+            stepper,
+            model_version,
+            created_at: wall,
+            created: now,
+            last_used: now,
+            ended: false,
+            gone: false,
+            last: None,
+        }
+    }
+
+    pub(super) fn expired(&self, now: Instant, ttl: Duration) -> bool {
+        now.saturating_duration_since(self.last_used) > ttl
+    }
+
+    pub(super) fn touch(&mut self, now: Instant) {
+        self.last_used = now;
+    }
+
+    /// Ends the episode; it keeps no retry record.
+    pub(super) fn end(&mut self, now: Instant) {
+        self.ended = true;
+        self.last = None;
+        self.touch(now);
+    }
+
+    /// Acts at `state`: the next step, or (with `step`) a retry of the last
+    /// one with the same state. `decide` makes the decision from the
+    /// stepper of that step.
+    pub(super) fn act<F>(
+        &mut self,
+        state: &[f64],
+        step: Option<u64>,
+        now: Instant,
+        decide: F,
+    ) -> Result<Acted, StoreError>
+    where
+        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        match step {
+            Some(step) if step != self.stepper.step() => self.replay(step, state, now, decide),
+            _ => self.advance(state, now, decide),
+        }
+    }
+
+    /// Decides the next step and moves the budget chain on.
+    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Acted, StoreError>
+    where
+        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        let before = self.stepper;
+        let decision = decide(&before)?;
+        self.stepper.advance(&decision);
+        // The last state's buffer is reused: no allocation per act.
+        let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
+        kept.clear();
+        kept.extend_from_slice(state);
+        self.last = Some(Last { before, state: kept });
+        self.touch(now);
+        Ok(Acted {
+            budget: before.budget(),
+            step: before.step(),
+            decision,
+            retry: false,
+        })
+    }
+
+    /// An act for a `step` other than the next: the last act decided again
+    /// from its inputs if it is a retry of it (same step, same state), else
+    /// a conflict.
+    fn replay<F>(&mut self, step: u64, state: &[f64], now: Instant, decide: F) -> Result<Acted, StoreError>
+    where
+        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        let next = self.stepper.step();
+        let conflict = |message: String| StoreError::StepConflict {
+            expected: next,
+            found: step,
+            message,
+        };
+        // The last act, when there is one, is step `next - 1`.
+        let retried = step.checked_add(1) == Some(next);
+        match &self.last {
+            Some(last) if retried && last.state == state => {
+                let before = last.before;
+                let decision = decide(&before)?;
+                self.touch(now);
+                Ok(Acted {
+                    budget: before.budget(),
+                    step,
+                    decision,
+                    retry: true,
+                })
+            }
+            Some(_) if retried => Err(conflict(format!("step {step} was already played with another state"))),
+            _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
+            _ => Err(conflict(format!(
+                "step {step} is stale: the next step is {next}, and only the last one can be retried"
+            ))),
+        }
+    }
+
+    pub(super) fn view(&self, id: EpisodeId) -> EpisodeView {
+        EpisodeView {
+            episode_id: id,
+            budget: self.stepper.budget(),
+            step: self.stepper.step(),
+            ended: self.ended,
+            seed: self.stepper.seed(),
+            model_version: self.model_version.clone(),
+            created_at: self.created_at,
+            last_used_at: self
+                .created_at
+                .checked_add(self.last_used.saturating_duration_since(self.created))
+                .unwrap_or(self.created_at),
+            floor: self.stepper.floor(),
+        }
+    }
+}
