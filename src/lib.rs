@@ -10,19 +10,26 @@
 //! the same parts.
 //!
 //! # Layout
-//! - [`cli`]: the `bftq` command line: flags, progress bars, output.
+//! - `cli` (feature `cli`): the `bftq` command line: flags, progress bars, output.
 //! - [`dataset`]: `Transition`, `Batch`, the batch CSV format (read, write, errors with line and column).
 //! - [`regressor`]: fit/predict traits, multi-output regression trees and extra-trees.
 //! - [`hull`]: the upper concave hull of (Q_c, Q_r) points and SOLVE, the mixture for a budget.
-//! - [`fitted_q`]: the BFTQ and FTQ(λ) trainers and their budget representations.
-//! - [`policy`]: `BudgetedPolicy::act(state, budget) -> Decision` (and `decide` with a price floor), fitted or exact-hull execution.
+//! - [`fitted_q`]: the BFTQ and FTQ(λ) trainers: a batch in, a [`policy::BudgetedPolicy`] out.
+//! - [`policy`]: everything serving needs: `BudgetedPolicy::decide(state, budget) -> Decision`, fitted or exact-hull execution, the Q-functions and π/b it reads, the `Stepper` of an episode's budget chain.
 //! - [`model`]: the versioned, checksummed model file: save, load, validate.
 //! - [`params`]: training hyperparameters, checked once into valid types.
 //! - [`env`]: simulators: the `Env` trait and the paper's continuous 2-D world.
 //! - [`eval`]: rollouts and budget sweeps.
 //! - [`optimum`]: the reference frontier of the 2-D world: the constrained-MDP LP on a lattice, checked by simulation.
-//! - [`server`]: the HTTP service (axum): routes, episode store, API errors, config.
+//! - `server` (feature `server`): the HTTP service (axum): routes, episode store, API errors, config.
 //! - [`rng`], [`hash`]: the portable random stream and the FNV-1a fingerprint.
+//!
+//! # Features
+//! `server` (the HTTP service) and `cli` (the `bftq` binary) are on by
+//! default. With `default-features = false` the crate is the engine, the
+//! policy and the model file, without axum, tokio, clap or indicatif: what
+//! a Rust controller needs to load a model and decide in-process
+//! (`examples/embed.rs`).
 
 /// `FromStr` and `Display` for a unit enum by its kebab-case names (the
 /// names the CLI flags, config files and JSON use).
@@ -51,6 +58,7 @@ macro_rules! kebab_enum_str {
     };
 }
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod dataset;
 pub mod env;
@@ -65,6 +73,7 @@ pub mod params;
 pub mod policy;
 pub mod regressor;
 pub mod rng;
+#[cfg(feature = "server")]
 pub mod server;
 
 pub use error::{Error, Result};

@@ -111,6 +111,67 @@ impl Rng {
 mod tests {
     use super::*;
 
+    /// The published outputs of the reference `splitmix64.c` (Vigna) for
+    /// the state 1234567.
+    #[test]
+    fn splitmix64_gives_the_reference_outputs() {
+        let mut state = 1_234_567;
+        let got: Vec<u64> = (0..5).map(|_| splitmix64(&mut state)).collect();
+        assert_eq!(
+            got,
+            [
+                6_457_827_717_110_365_317,
+                3_203_168_211_198_807_973,
+                9_817_491_932_198_370_423,
+                4_593_380_528_125_082_431,
+                16_408_922_859_458_223_821,
+            ]
+        );
+    }
+
+    /// The outputs of the reference `xoshiro256plusplus.c` (Blackman and
+    /// Vigna) from the state (0, 0, 0, 1).
+    #[test]
+    fn xoshiro256plusplus_gives_the_reference_outputs() {
+        let mut r = Rng { s: [0, 0, 0, 1] };
+        let got: Vec<u64> = (0..10).map(|_| r.next_u64()).collect();
+        assert_eq!(
+            got,
+            [
+                0x0000_0000_0080_0000,
+                0x0000_0000_0080_0011,
+                0x0002_2000_0080_0011,
+                0x0002_2000_4400_0020,
+                0x0002_2000_4480_08a1,
+                0x0110_2100_8022_08a0,
+                0x0114_0022_8420_0880,
+                0x0402_8966_44a6_4095,
+                0x8a14_a0a2_44ac_c891,
+                0x8c88_ba46_80b2_0495,
+            ]
+        );
+    }
+
+    /// The streams bftq's seeds name, pinned: a change here changes every
+    /// training run, evaluation and served action of every seed.
+    #[test]
+    fn the_seeded_streams_are_pinned() {
+        assert_eq!(Rng::new(0).next_u64(), Rng::new(0).next_u64());
+        let firsts = [
+            Rng::new(0).next_u64(),
+            Rng::stream(0, 0).next_u64(),
+            Rng::stream(7, 3).next_u64(),
+        ];
+        assert_eq!(
+            firsts,
+            [
+                5_987_356_902_031_041_503,
+                3_413_931_625_797_219_771,
+                10_511_972_432_663_503_012
+            ]
+        );
+    }
+
     #[test]
     fn same_seed_same_stream_and_streams_differ() {
         let a: Vec<u64> = (0..4).map(|_| Rng::new(7).next_u64()).collect();

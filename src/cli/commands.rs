@@ -1,13 +1,13 @@
 //! What each subcommand does.
 
 use std::io::Write;
-use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
 use super::args::{
     ActArgs, Command, EvalArgs, GenerateArgs, HealthArgs, InspectArgs, OptimumArgs, TrainArgs, WorldArgs,
 };
+use super::load_world;
 use super::progress::TrainProgress;
 use crate::dataset::{read_csv, write_csv};
 use crate::env::{World, default_hole_count, generate};
@@ -31,15 +31,6 @@ pub fn run(command: Command) -> Result<()> {
         Command::Experiment(a) => super::experiment::run(a),
     }
 }
-
-/// The world of `--world`, or the built-in 5x5 world.
-pub fn load_world(path: Option<&Path>) -> Result<World> {
-    Ok(match path {
-        Some(p) => World::load(p)?,
-        None => World::paper_5x5(),
-    })
-}
-
 fn generate_cmd(a: GenerateArgs) -> Result<()> {
     let world = load_world(a.world.as_deref())?;
     if a.transitions == 0 {

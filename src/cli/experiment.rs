@@ -121,7 +121,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             let progress = bar(cfg.runs, if a.which == Which::Fig6 { "batches" } else { "worlds" });
             let mut tick = |done: usize, _all: usize| progress.set_position(done as u64);
             let (points, optimum) = if a.which == Which::Fig6 {
-                let world = super::commands::load_world(a.world.as_deref())?;
+                let world = super::load_world(a.world.as_deref())?;
                 let points = fig6(&world, &cfg, &mut tick)?;
                 progress.finish();
                 let optimum = if a.optimum_spacing > 0.0 {

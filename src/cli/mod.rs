@@ -62,6 +62,14 @@ pub(crate) fn write_stdout(line: &str) {
     }
 }
 
+/// The world of `--world`, or the built-in 5x5 world.
+pub(crate) fn load_world(path: Option<&std::path::Path>) -> anyhow::Result<crate::env::World> {
+    Ok(match path {
+        Some(p) => crate::env::World::load(p)?,
+        None => crate::env::World::paper_5x5(),
+    })
+}
+
 fn init_tracing(verbose: bool) {
     let default = if verbose { "bftq=debug,info" } else { "bftq=info,warn" };
     let filter = tracing_subscriber::EnvFilter::try_from_env("BFTQ_LOG")

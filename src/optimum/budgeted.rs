@@ -17,7 +17,7 @@
 //! than `floor` per unit of expected cost, and leaves the rest of its budget
 //! unspent (the budget stays an upper bound).
 
-use super::lattice::Transition;
+use super::lattice::{Lattice, Transition};
 use crate::hull::{Hull, Point};
 
 /// `(reward, cost)` from `start` at each of `budgets` of BFTQ's recursion
@@ -38,7 +38,7 @@ use crate::hull::{Hull, Point};
 /// lattice spacing 0.25, grid 0.01 up to 1 gives 0.6290 at β = 0.2, up to
 /// 0.5 gives 0.6306). The
 /// floor is the remedy.
-pub(crate) fn budgeted_values(
+fn budgeted_values(
     rows: &[[Transition; 2]],
     start: usize,
     horizon: usize,
@@ -98,6 +98,22 @@ fn state_points(moves: &[Transition; 2], next: &[(f64, f64)], grid: &[f64], poin
                 budget,
             });
         }
+    }
+}
+
+impl Lattice {
+    /// `(reward, cost)` from the start at each of `budgets` of BFTQ's
+    /// Bellman recursion with this lattice's exact transitions: every
+    /// outcome of a move continues with the budget the move passed on,
+    /// chosen among `grid`, and SOLVE spends it (with `floor > 0`, never at
+    /// less than `floor` reward per unit of cost past the start; see
+    /// [`self`](super::budgeted)). Each of its policies is a feasible policy of
+    /// the lattice's constrained MDP, whose optimum the LP is, so the LP is
+    /// at least as high; with `floor = 0` the difference is what BFTQ's
+    /// formulation gives up with no estimation error (undiscounted, on this
+    /// lattice and this grid).
+    pub fn budgeted_values(&self, grid: &[f64], floor: f64, budgets: &[f64]) -> Vec<(f64, f64)> {
+        budgeted_values(&self.rows, self.start_state(), self.horizon, grid, floor, budgets)
     }
 }
 

@@ -1,80 +1,12 @@
 //! Gaussian interval masses: the 1-D landing distribution of a noisy,
 //! clipped move on a lattice of points.
 //!
-//! `std` has no `erf`, so [`erfc`] is computed here: a series with positive
-//! terms below 2.5 and a continued fraction above: absolute error below
-//! 1e-15 everywhere and relative error below 1e-12 (the unit tests check it
-//! against reference values), far more than the lattice masses need.
+//! `std` has no `erfc`: it comes from `libm` (a port of musl's, accurate
+//! to about 1 ulp).
 
-use std::f64::consts::{FRAC_1_SQRT_2, PI};
+use std::f64::consts::FRAC_1_SQRT_2;
 
-/// Where the series hands over to the continued fraction.
-const SERIES_LIMIT: f64 = 2.5;
-/// erfc(x) is below the smallest positive f64 past this.
-const ERFC_ZERO: f64 = 27.3;
-/// Iteration cap of the series and of the continued fraction (they converge
-/// in well under a few hundred steps on their ranges).
-const MAX_TERMS: usize = 10_000;
-
-/// The complementary error function, `1 - erf(x)`, for any `x` (NaN gives NaN).
-pub(crate) fn erfc(x: f64) -> f64 {
-    if x.is_nan() {
-        return f64::NAN;
-    }
-    if x < 0.0 {
-        return 2.0 - erfc(-x);
-    }
-    if x < SERIES_LIMIT {
-        1.0 - erf_series(x)
-    } else if x > ERFC_ZERO {
-        0.0
-    } else {
-        erfc_continued_fraction(x)
-    }
-}
-
-/// erf(x) = 2/sqrt(pi) exp(-x^2) sum_{n>=0} 2^n x^(2n+1) / (1 3 5 ... (2n+1)):
-/// every term is positive, so nothing cancels (x >= 0).
-fn erf_series(x: f64) -> f64 {
-    let x2 = x * x;
-    let mut term = x;
-    let mut sum = x;
-    for n in 1..MAX_TERMS {
-        term *= 2.0 * x2 / (2 * n + 1) as f64;
-        sum += term;
-        if term <= sum * 1e-17 {
-            break;
-        }
-    }
-    2.0 / PI.sqrt() * (-x2).exp() * sum
-}
-
-/// erfc(x) = exp(-x^2)/sqrt(pi) / (x + (1/2)/(x + 1/(x + (3/2)/(x + ...)))),
-/// evaluated with the modified Lentz method (x > 0).
-fn erfc_continued_fraction(x: f64) -> f64 {
-    let tiny = 1e-300;
-    let mut f = x;
-    let mut c = x;
-    let mut d = 0.0;
-    for k in 1..MAX_TERMS {
-        let a = k as f64 / 2.0;
-        d = x + a * d;
-        if d.abs() < tiny {
-            d = tiny;
-        }
-        d = 1.0 / d;
-        c = x + a / c;
-        if c.abs() < tiny {
-            c = tiny;
-        }
-        let delta = c * d;
-        f *= delta;
-        if (delta - 1.0).abs() < 1e-16 {
-            break;
-        }
-    }
-    (-x * x).exp() / (PI.sqrt() * f)
-}
+use libm::erfc;
 
 /// P(Z > z) for a standard normal Z (z may be infinite).
 fn upper_tail(z: f64) -> f64 {
@@ -153,11 +85,6 @@ mod tests {
             let got = erfc(x);
             assert!(close(got, want, 1e-13), "erfc({x}) = {got:e}, want {want:e}");
         }
-        // Continuity where the series hands over to the continued fraction.
-        let below = erfc(SERIES_LIMIT.next_down());
-        let above = erfc(SERIES_LIMIT);
-        // 1 - erf loses relative precision as erf nears 1: absolute error ~1e-16.
-        assert!((below - above).abs() < 1e-15, "{below:e} vs {above:e}");
         assert_eq!(erfc(f64::INFINITY), 0.0);
         assert_eq!(erfc(f64::NEG_INFINITY), 2.0);
     }

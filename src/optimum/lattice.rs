@@ -70,9 +70,9 @@ pub struct Lattice {
     points: usize,
     spacing: f64,
     subsamples: usize,
-    horizon: usize,
+    pub(super) horizon: usize,
     /// `rows[s][k]` is the transition of move `MOVES[k]` from state `s`.
-    rows: Vec<[Transition; 2]>,
+    pub(super) rows: Vec<[Transition; 2]>,
     /// For each step `t < horizon`, the states that can be occupied then.
     reachable: Vec<Vec<usize>>,
 }
@@ -281,20 +281,6 @@ impl Lattice {
     /// All `(step, states)` with something reachable.
     pub(crate) fn reachable_steps(&self) -> &[Vec<usize>] {
         &self.reachable
-    }
-
-    /// `(reward, cost)` from the start at each of `budgets` of BFTQ's
-    /// Bellman recursion with this lattice's exact transitions: every
-    /// outcome of a move continues with the budget the move passed on,
-    /// chosen among `grid`, and SOLVE spends it (with `floor > 0`, never at
-    /// less than `floor` reward per unit of cost past the start; see
-    /// [`super::budgeted`]). Each of its policies is a feasible policy of
-    /// the lattice's constrained MDP, whose optimum the LP is, so the LP is
-    /// at least as high; with `floor = 0` the difference is what BFTQ's
-    /// formulation gives up with no estimation error (undiscounted, on this
-    /// lattice and this grid).
-    pub fn budgeted_values(&self, grid: &[f64], floor: f64, budgets: &[f64]) -> Vec<(f64, f64)> {
-        super::budgeted::budgeted_values(&self.rows, self.start_state(), self.horizon, grid, floor, budgets)
     }
 
     /// The Lagrangian dual bound of the budgeted problem:

@@ -7,11 +7,10 @@
 //! whose predictions cannot fail.
 
 mod forest;
-mod params;
 mod tree;
 
+pub use crate::params::{ForestParams, RegressorKind, ValidForestParams};
 pub use forest::{Forest, Regressor};
-pub use params::{ForestParams, RegressorKind, ValidForestParams};
 pub use tree::Tree;
 
 /// A row-major matrix view: `data.len() == rows * cols`.

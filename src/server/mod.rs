@@ -27,6 +27,7 @@ mod domain;
 mod error;
 mod extract;
 mod metrics;
+mod paths;
 mod routes;
 mod state;
 mod store;
@@ -55,12 +56,11 @@ use tower_http::trace::TraceLayer;
 
 use config::Config;
 
-/// Every route the server answers, as `(method, path template)`: the
-/// router is built from the same lists, so this cannot drift from it.
-/// `GET` routes also answer `HEAD`; any other method on a listed path is a
-/// 405, any other path a 404.
+/// Every route the server answers, as `(method, path template)` (a test
+/// holds it equal to what the router registers). `GET` routes also answer
+/// `HEAD`; any other method on a listed path is a 405, any other path a 404.
 pub fn routes() -> &'static [(&'static str, &'static str)] {
-    routes::table()
+    paths::ROUTES
 }
 
 /// `bftq serve`: checks the settings, loads the model, binds, prints

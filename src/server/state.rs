@@ -59,7 +59,7 @@ impl AppState {
             &fingerprint,
             clock,
         );
-        let paths: Vec<&'static str> = super::routes::table().iter().map(|(_, path)| *path).collect();
+        let paths: Vec<&'static str> = super::paths::ROUTES.iter().map(|(_, path)| *path).collect();
         let labels = ModelLabels {
             fingerprint: &fingerprint,
             algorithm: &model.policy.algorithm().to_string(),

@@ -1,14 +1,14 @@
 //! A real server on 127.0.0.1:0 per test, and a client for it.
 
 use std::net::SocketAddr;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use bftq::env::{World, generate};
 use bftq::model::Model;
 use bftq::params::TrainParams;
 use bftq::regressor::ForestParams;
-use bftq::server::{AppState, ServerError, Settings, run};
+use bftq::server::{AppState, ManualClock, ServerError, Settings, run};
 use reqwest::StatusCode;
 use reqwest::header::HeaderMap;
 use serde_json::{Value, json};
@@ -87,7 +87,15 @@ pub async fn spawn_app_with(settings: Settings) -> TestApp {
 }
 
 pub async fn spawn_app_with_model(model: Model, settings: Settings) -> TestApp {
-    let state = AppState::new(model, settings).unwrap();
+    spawn_state(AppState::new(model, settings).unwrap()).await
+}
+
+/// A server whose episodes expire by `clock` (the test advances it).
+pub async fn spawn_app_with_clock(settings: Settings, clock: Arc<ManualClock>) -> TestApp {
+    spawn_state(AppState::with_clock(model().clone(), settings, clock).unwrap()).await
+}
+
+async fn spawn_state(state: AppState) -> TestApp {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (tx, rx) = oneshot::channel::<()>();

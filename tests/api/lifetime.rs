@@ -1,10 +1,12 @@
 //! Episode expiry and the live-episode cap.
 
+use std::sync::Arc;
 use std::time::Duration;
 
+use bftq::server::ManualClock;
 use reqwest::StatusCode;
 
-use crate::helpers::{eventually, settings, spawn_app_with};
+use crate::helpers::{TestApp, eventually, settings, spawn_app_with, spawn_app_with_clock};
 
 fn short_lived(sweep_every: Duration) -> bftq::server::Settings {
     bftq::server::Settings {
@@ -14,19 +16,34 @@ fn short_lived(sweep_every: Duration) -> bftq::server::Settings {
     }
 }
 
+/// `bftq_live_episodes` as `/metrics` shows it.
+async fn live(app: &TestApp) -> f64 {
+    let text = app
+        .client
+        .get(app.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let line = text.lines().find(|l| l.starts_with("bftq_live_episodes ")).unwrap();
+    line.split(' ').nth(1).unwrap().parse().unwrap()
+}
+
 #[tokio::test]
 async fn idle_episodes_are_swept_after_the_ttl() {
-    let app = spawn_app_with(short_lived(Duration::from_millis(50))).await;
+    let clock = Arc::new(ManualClock::default());
+    let app = spawn_app_with_clock(short_lived(Duration::from_millis(20)), clock.clone()).await;
     let id = app.create_episode(0.5, None).await;
     let path = format!("/v1/episodes/{id}");
+    clock.advance(Duration::from_millis(900));
     assert_eq!(app.get(&path).await.status, StatusCode::OK);
-    // The sweeper removes it: reading does not keep it alive, and the
-    // store's count drops without any access to the episode.
-    let swept = eventually(Duration::from_secs(8), || async {
-        app.get(&path).await.status == StatusCode::NOT_FOUND
-    })
-    .await;
-    assert!(swept, "episode still there after the TTL");
+    // Reading does not keep it alive: past the TTL of its creation, the
+    // sweeper removes it, and the live count drops without any access to it.
+    clock.advance(Duration::from_millis(200));
+    let swept = eventually(Duration::from_secs(8), || async { live(&app).await == 0.0 }).await;
+    assert!(swept, "episode still counted after the TTL");
     app.get(&path)
         .await
         .assert_error(StatusCode::NOT_FOUND, "unknown_episode");
@@ -39,9 +56,11 @@ async fn idle_episodes_are_swept_after_the_ttl() {
 #[tokio::test]
 async fn expiry_is_also_checked_on_access() {
     // A sweeper that never runs in the test's time: only the lazy check can expire.
-    let app = spawn_app_with(short_lived(Duration::from_secs(3600))).await;
+    let clock = Arc::new(ManualClock::default());
+    let app = spawn_app_with_clock(short_lived(Duration::from_secs(3600)), clock.clone()).await;
     let id = app.create_episode(0.5, None).await;
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    clock.advance(Duration::from_millis(1500));
+    assert_eq!(live(&app).await, 1.0);
     app.act(&id, &[0.0, 0.0], None)
         .await
         .assert_error(StatusCode::NOT_FOUND, "unknown_episode");

@@ -1,6 +1,7 @@
 //! Round trips, line numbers, header and field errors of the CSV reader and writer.
 
 use super::*;
+use crate::dataset::{Batch, Transition};
 
 fn sample(n: usize, d: usize, n_actions: usize) -> Batch {
     let mut b = Batch::new(d, n_actions);

@@ -1,17 +1,15 @@
 //! The v1 routes, one module each, merged here with the JSON 404 and 405.
 //!
 //! Each module lists its routes as [`Route`]s (method, path template,
-//! handler); the router and the public route table ([`table`]) are both
-//! built from those lists, so the table cannot miss a route the server
-//! answers, nor list one it does not.
+//! handler), merged into the router; the route table of `super::paths`
+//! lists the same, in the same order (a test below holds them equal), so
+//! that it cannot miss a route the server answers, nor list one it does not.
 
 mod act;
 mod episodes;
 mod health;
 mod metrics;
 mod model;
-
-use std::sync::OnceLock;
 
 use axum::Router;
 use axum::handler::Handler;
@@ -70,17 +68,18 @@ fn all() -> Vec<Route> {
     .collect()
 }
 
-/// Every route as `(method, path template)`, in registration order. (`GET`
-/// routes also answer `HEAD`, as axum does.)
-pub(crate) fn table() -> &'static [(&'static str, &'static str)] {
-    static TABLE: OnceLock<Vec<(&'static str, &'static str)>> = OnceLock::new();
-    TABLE.get_or_init(|| all().iter().map(|r| (r.method, r.path)).collect())
-}
-
 /// Every route, with JSON answers for unknown paths and wrong methods.
 pub(crate) fn router() -> Router<AppState> {
+    let routes = all();
+    debug_assert!(
+        routes
+            .iter()
+            .map(|r| (r.method, r.path))
+            .eq(super::paths::ROUTES.iter().copied()),
+        "the route table of server::paths differs from the routes registered"
+    );
     // Two routes on one path (GET and DELETE an episode) merge into one.
-    all()
+    routes
         .into_iter()
         .fold(Router::new(), |router, r| router.route(r.path, r.handler))
         // After the routes: it applies to the routes registered so far.
@@ -96,4 +95,13 @@ async fn not_found(uri: Uri) -> ApiError {
 
 async fn method_not_allowed(method: Method) -> ApiError {
     ApiError::MethodNotAllowed(method.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_route_table_lists_every_route_registered() {
+        let registered: Vec<(&str, &str)> = super::all().iter().map(|r| (r.method, r.path)).collect();
+        assert_eq!(registered, crate::server::paths::ROUTES);
+    }
 }

@@ -1,28 +1,12 @@
 //! Training hyperparameters, checked once into valid types.
 
+mod error;
+mod forest;
+
+pub use error::ParamsError;
+pub use forest::{ForestParams, RegressorKind, ValidForestParams};
+
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
-
-use crate::regressor::{ForestParams, ValidForestParams};
-
-/// A hyperparameter outside its range.
-#[derive(Debug, Error, Clone, PartialEq)]
-#[error("invalid {name}: expected {expected}, found {found}")]
-pub struct ParamsError {
-    pub name: &'static str,
-    pub expected: &'static str,
-    pub found: String,
-}
-
-impl ParamsError {
-    pub(crate) fn new(name: &'static str, expected: &'static str, found: impl std::fmt::Display) -> Self {
-        ParamsError {
-            name,
-            expected,
-            found: found.to_string(),
-        }
-    }
-}
 
 /// The training algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
