@@ -156,7 +156,6 @@ mod tests {
     /// training run, evaluation and served action of every seed.
     #[test]
     fn the_seeded_streams_are_pinned() {
-        assert_eq!(Rng::new(0).next_u64(), Rng::new(0).next_u64());
         let firsts = [
             Rng::new(0).next_u64(),
             Rng::stream(0, 0).next_u64(),

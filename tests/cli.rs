@@ -410,8 +410,9 @@ fn random_worlds_feed_the_generator() {
 
 #[test]
 fn act_prints_the_pinned_bytes() {
-    // `bftq act` on the shipped model, as a build before the answer writers
-    // moved printed it (tests/golden/cli-act.json).
+    // `bftq act` on the shipped model, pinned (tests/golden/cli-act.json):
+    // `--seed S` draws as `POST /v1/act` with seed S does, from stream 0 of
+    // S (with seed 1 at (0, 0) and budget 0.1 that draw is `move_right`).
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cases: Value =
         serde_json::from_str(&std::fs::read_to_string(root.join("tests/golden/cli-act.json")).unwrap()).unwrap();

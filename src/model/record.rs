@@ -74,6 +74,7 @@ impl Record {
             (Algorithm::Ftq, None) => Err("an FTQ model with price floors".into()),
             (Algorithm::Ftq, Some(_)) => Err("an FTQ model with a π and b".into()),
             (Algorithm::Bftq, None) => Err("a BFTQ model without its π and b".into()),
+            (Algorithm::Bftq, Some(_)) if !self.lambda.is_finite() => Err("λ is not finite".into()),
             (Algorithm::Bftq, Some(pi_b)) => {
                 let plain = Variant {
                     floor: 0.0,

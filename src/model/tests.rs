@@ -116,3 +116,15 @@ fn price_floors_make_a_format_2_file_and_come_back_whole() {
     let e = Model::from_bytes(&bytes, "m").expect_err("refused");
     assert!(matches!(e, ModelError::Corrupt { .. }), "{e}");
 }
+
+#[test]
+fn the_shipped_model_reads_and_writes_back_its_own_bytes() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/paper-5x5.bftq");
+    let bytes = std::fs::read(&path).expect("reads");
+    let m = Model::from_bytes(&bytes, "paper-5x5").expect("loads");
+    assert!(
+        m.to_bytes().expect("encodes") == bytes,
+        "the shipped model does not write back its bytes"
+    );
+    assert_eq!(m.fingerprint().expect("fp"), "dcf08f99b861bb15");
+}

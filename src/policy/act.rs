@@ -56,7 +56,7 @@ impl BudgetedPolicy {
         rng: &mut Rng,
     ) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
-        let count = self.floors().len();
+        let count = self.variants().len().max(1);
         if let Some(v) = variant.filter(|v| v.index() >= count) {
             return Err(PolicyError::UnknownFloor {
                 index: v.index(),

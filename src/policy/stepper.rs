@@ -12,8 +12,9 @@ use crate::rng::Rng;
 /// The draw of step `k` comes from stream `k` of the seed
 /// ([`Rng::stream`]`(seed, k)`), so the same seed and the same states give
 /// the same actions and budgets in any process, whatever else drew random
-/// numbers in between. A stateless act with seed `s` decides as step 0 of
-/// an episode with seed `s`.
+/// numbers in between. A stateless act with seed `s` draws from stream 0
+/// of `s`: without a floor it decides as step 0 of an episode with seed
+/// `s`; with one ([`Stepper::following`]) it follows that floor's variant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stepper {
     seed: u64,

@@ -9,8 +9,9 @@
 //!   made if absent, echoed), a tracing span per request, a body limit (413),
 //!   a timeout (408), a concurrency limit (503) and JSON errors for all of
 //!   them ([`ApiError`]).
-//! - [`routes`] is the route table the router is built from (the OpenAPI
-//!   spec, `openapi/openapi.yaml`, is tested against it).
+//! - [`routes`] is the route table: what the router registers (a test
+//!   holds the two equal) and what the OpenAPI spec, `openapi/openapi.yaml`,
+//!   is tested against.
 //! - `GET /metrics` serves Prometheus metrics: requests and latency by route
 //!   template and status, live episodes, decisions by action, infeasible
 //!   decisions, clamped budgets, the model (the `metrics` module lists them).
