@@ -30,8 +30,10 @@ info:
     | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
     | `invalid_value` | 422 | valid JSON, invalid values: a missing, unknown or mistyped field, a negative or non-finite budget, a state of the wrong length | `{"field", "path"}` |
     | `internal` | 500 | a bug (the cause is logged, not returned) | `{}` |
+    | `model_mismatch` | 409 | the episode was started on a model this server does not serve (replicas with other models behind one balancer) | `{"episode_model", "served_model"}` |
     | `too_many_episodes` | 503 | `--max-episodes` live episodes already | `{"max_episodes"}` |
     | `overloaded` | 503 | `--concurrency` requests in flight already | `{}` |
+    | `store_unavailable` | 503 | the episode store (Redis) cannot be reached; retry after `Retry-After` seconds | `{"retry_after_seconds"}` |
 
     Every answer carries an `x-request-id` header: the request's own if it
     had one, else a fresh UUID. `GET` routes also answer `HEAD`.
@@ -73,6 +75,31 @@ paths:
           $ref: "#/components/responses/Internal"
         "503":
           $ref: "#/components/responses/Overloaded"
+
+  /ready:
+    get:
+      operationId: ready
+      tags: [service]
+      summary: The server can serve, its episode store included (readiness; /health is liveness).
+      parameters:
+        - $ref: "#/components/parameters/RequestId"
+      responses:
+        "200":
+          description: Ready.
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Ready"
+              example:
+                status: ready
+                store: memory
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/StoreBusy"
 
   /metrics:
     get:
@@ -312,7 +339,7 @@ paths:
         "500":
           $ref: "#/components/responses/Internal"
         "503":
-          $ref: "#/components/responses/Overloaded"
+          $ref: "#/components/responses/StoreBusy"
 
   /v1/episodes/{id}:
     get:
@@ -347,7 +374,7 @@ paths:
         "500":
           $ref: "#/components/responses/Internal"
         "503":
-          $ref: "#/components/responses/Overloaded"
+          $ref: "#/components/responses/StoreBusy"
     delete:
       operationId: episodes_delete
       tags: [episodes]
@@ -371,7 +398,7 @@ paths:
         "500":
           $ref: "#/components/responses/Internal"
         "503":
-          $ref: "#/components/responses/Overloaded"
+          $ref: "#/components/responses/StoreBusy"
 
   /v1/act:
     post:
@@ -460,6 +487,13 @@ components:
       schema:
         type: string
       example: 60d62030-1348-4108-80ea-1a5c3736804b
+    RetryAfter:
+      description: "Seconds to wait before retrying (with `store_unavailable` only)."
+      required: false
+      schema:
+        type: integer
+        minimum: 0
+      example: 1
 
   responses:
     MalformedJson:
@@ -552,7 +586,7 @@ components:
               details:
                 timeout_seconds: 10.0
     ActConflict:
-      description: The episode was ended (`episode_ended`), or `step` is neither the next step nor a retry of the last one (`step_conflict`).
+      description: The episode was ended (`episode_ended`), `step` is neither the next step nor a retry of the last one (`step_conflict`), or the episode runs on a model this server does not serve (`model_mismatch`).
       headers:
         x-request-id:
           $ref: "#/components/headers/RequestId"
@@ -562,6 +596,7 @@ components:
             oneOf:
               - $ref: "#/components/schemas/EpisodeEndedError"
               - $ref: "#/components/schemas/StepConflictError"
+              - $ref: "#/components/schemas/ModelMismatchError"
           example:
             error:
               code: step_conflict
@@ -648,16 +683,38 @@ components:
               code: overloaded
               message: "the server is at its limit of concurrent requests: retry later"
               details: {}
-    Unavailable:
-      description: "`--max-episodes` live episodes already (`too_many_episodes`), or too many requests in flight (`overloaded`)."
+    StoreBusy:
+      description: "The episode store (Redis) cannot be reached (`store_unavailable`, with `Retry-After`), or too many requests in flight (`overloaded`)."
       headers:
         x-request-id:
           $ref: "#/components/headers/RequestId"
+        Retry-After:
+          $ref: "#/components/headers/RetryAfter"
+      content:
+        application/json:
+          schema:
+            oneOf:
+              - $ref: "#/components/schemas/StoreUnavailableError"
+              - $ref: "#/components/schemas/OverloadedError"
+          example:
+            error:
+              code: store_unavailable
+              message: "the episode store is unavailable: retry later"
+              details:
+                retry_after_seconds: 1
+    Unavailable:
+      description: "`--max-episodes` live episodes already (`too_many_episodes`), the episode store cannot be reached (`store_unavailable`, with `Retry-After`), or too many requests in flight (`overloaded`)."
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+        Retry-After:
+          $ref: "#/components/headers/RetryAfter"
       content:
         application/json:
           schema:
             oneOf:
               - $ref: "#/components/schemas/TooManyEpisodesError"
+              - $ref: "#/components/schemas/StoreUnavailableError"
               - $ref: "#/components/schemas/OverloadedError"
           example:
             error:
@@ -719,6 +776,16 @@ components:
       properties:
         status:
           const: ok
+    Ready:
+      type: object
+      required: [status, store]
+      additionalProperties: false
+      properties:
+        status:
+          const: ready
+        store:
+          description: Where episodes live.
+          enum: [memory, redis]
 
     CreateEpisodeRequest:
       type: object
@@ -1079,6 +1146,8 @@ components:
         - internal
         - too_many_episodes
         - overloaded
+        - model_mismatch
+        - store_unavailable
     Error:
       description: Every error answer.
       type: object
@@ -1268,6 +1337,40 @@ components:
                   additionalProperties: false
                   properties:
                     max_episodes:
+                      $ref: "#/components/schemas/Count"
+    ModelMismatchError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: model_mismatch
+                details:
+                  type: object
+                  required: [episode_model, served_model]
+                  additionalProperties: false
+                  properties:
+                    episode_model:
+                      description: The fingerprint of the model the episode was started on.
+                      type: string
+                    served_model:
+                      description: The fingerprint of the model this server serves.
+                      type: string
+    StoreUnavailableError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: store_unavailable
+                details:
+                  type: object
+                  required: [retry_after_seconds]
+                  additionalProperties: false
+                  properties:
+                    retry_after_seconds:
                       $ref: "#/components/schemas/Count"
     OverloadedError:
       allOf:

@@ -38,6 +38,20 @@ impl Stepper {
         }
     }
 
+    /// An episode's stepper as it was kept elsewhere (an episode store):
+    /// the parts [`Stepper::budget`], [`step`](Stepper::step),
+    /// [`seed`](Stepper::seed), [`variant`](Stepper::variant) and
+    /// [`floor`](Stepper::floor) read.
+    pub fn resume(budget: f64, seed: u64, step: u64, variant: Option<VariantId>, floor: Option<f64>) -> Self {
+        Stepper {
+            seed,
+            step,
+            budget,
+            variant,
+            floor,
+        }
+    }
+
     /// The same step, following `variant` instead of letting the step pick
     /// one (a stateless act that continues an episode of a model with
     /// floors).

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use clap::Args;
 
+use super::store::StoreSpec;
 use crate::model::{Model, ModelError};
 use crate::policy::Mode;
 
@@ -40,6 +41,13 @@ pub struct ServeArgs {
     /// Requests handled at once (more answer 503).
     #[arg(long, env = "BFTQ_CONCURRENCY", default_value_t = 1024)]
     pub concurrency: usize,
+    /// Where episodes live: memory (this process: a restart loses them) or
+    /// redis://HOST:PORT[/DB] (shared by every replica, kept across restarts).
+    #[arg(long, env = "BFTQ_STORE", default_value = "memory")]
+    pub store: String,
+    /// Prefix of the store's Redis keys, so that services can share one Redis.
+    #[arg(long, env = "BFTQ_STORE_PREFIX", default_value = "bftq")]
+    pub store_prefix: String,
     /// Tokio worker threads [default: the number of CPUs].
     #[arg(long, env = "BFTQ_WORKERS")]
     pub workers: Option<usize>,
@@ -62,6 +70,8 @@ pub struct Settings {
     pub request_timeout: Duration,
     /// Requests handled at once.
     pub concurrency: usize,
+    /// Where episodes live.
+    pub store: StoreSpec,
 }
 
 impl Default for Settings {
@@ -76,6 +86,7 @@ impl Default for Settings {
             body_limit: 65_536,
             request_timeout: Duration::from_secs(10),
             concurrency: 1024,
+            store: StoreSpec::Memory,
         }
     }
 }
@@ -117,6 +128,8 @@ pub enum ServerError {
     },
     #[error("invalid server settings: {0}")]
     Config(String),
+    #[error("cannot open the episode store: {0}")]
+    Store(String),
     #[error("cannot start the runtime: {0}")]
     Runtime(#[source] std::io::Error),
     #[error("server failed: {0}")]
@@ -154,6 +167,7 @@ impl Config {
             body_limit: args.body_limit,
             request_timeout: Duration::from_secs(args.request_timeout),
             concurrency: args.concurrency,
+            store: StoreSpec::parse(&args.store, &args.store_prefix).map_err(ServerError::Config)?,
         };
         settings.check()?;
         let bind_error = |source| ServerError::Bind {

@@ -15,7 +15,9 @@
 //! | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one (same state) | `{"expected", "found"}` |
 //! | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
 //! | `invalid_value` | 422 | valid JSON, invalid values | `{"field", "path"}` |
+//! | `model_mismatch` | 409 | the episode was started on a model this server does not serve | `{"episode_model", "served_model"}` |
 //! | `too_many_episodes` | 503 | `--max-episodes` live episodes already | `{"max_episodes"}` |
+//! | `store_unavailable` | 503 | the episode store (Redis) cannot be reached; with `Retry-After` | `{"retry_after_seconds"}` |
 //! | `overloaded` | 503 | `--concurrency` requests already in flight | `{}` |
 //! | `internal` | 500 | a bug; what happened goes to the log, not to the client | `{}` |
 //!
@@ -69,6 +71,11 @@ pub enum ApiError {
     TooManyEpisodes(usize),
     #[error("the server is at its limit of concurrent requests: retry later")]
     Overloaded,
+    #[error("episode runs on model {episode}, which this server does not serve (it serves {served})")]
+    ModelMismatch { episode: String, served: String },
+    /// The episode store cannot be reached; why is logged.
+    #[error("the episode store is unavailable: retry later")]
+    StoreUnavailable(String),
     /// What went wrong is logged, never sent.
     #[error("internal server error")]
     Internal(String),
@@ -91,10 +98,14 @@ impl ApiError {
             ApiError::NotFound { .. } | ApiError::UnknownEpisode(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
-            ApiError::EpisodeEnded(_) | ApiError::StepConflict { .. } => StatusCode::CONFLICT,
+            ApiError::EpisodeEnded(_) | ApiError::StepConflict { .. } | ApiError::ModelMismatch { .. } => {
+                StatusCode::CONFLICT
+            }
             ApiError::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::InvalidValue { .. } => StatusCode::UNPROCESSABLE_ENTITY,
-            ApiError::TooManyEpisodes(_) | ApiError::Overloaded => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::TooManyEpisodes(_) | ApiError::Overloaded | ApiError::StoreUnavailable(_) => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -113,6 +124,8 @@ impl ApiError {
             ApiError::InvalidValue { .. } => "invalid_value",
             ApiError::TooManyEpisodes(_) => "too_many_episodes",
             ApiError::Overloaded => "overloaded",
+            ApiError::ModelMismatch { .. } => "model_mismatch",
+            ApiError::StoreUnavailable(_) => "store_unavailable",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -127,20 +140,33 @@ impl ApiError {
             ApiError::StepConflict { expected, found, .. } => json!({ "expected": expected, "found": found }),
             ApiError::InvalidValue { field, path, .. } => json!({ "field": field, "path": path }),
             ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
+            ApiError::ModelMismatch { episode, served } => json!({ "episode_model": episode, "served_model": served }),
+            ApiError::StoreUnavailable(_) => json!({ "retry_after_seconds": RETRY_AFTER_SECONDS }),
             _ => json!({}),
         }
     }
 }
 
+/// What a 503 `store_unavailable` asks a client to wait (`Retry-After`).
+pub(crate) const RETRY_AFTER_SECONDS: u64 = 1;
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if let ApiError::Internal(detail) = &self {
-            tracing::error!(%detail, "internal error");
+        match &self {
+            ApiError::Internal(detail) => tracing::error!(%detail, "internal error"),
+            ApiError::StoreUnavailable(detail) => tracing::warn!(%detail, "episode store unavailable"),
+            _ => {}
         }
         let body = json!({
             "error": { "code": self.code(), "message": self.to_string(), "details": self.details() }
         });
-        (self.status(), Json(body)).into_response()
+        let mut response = (self.status(), Json(body)).into_response();
+        if matches!(self, ApiError::StoreUnavailable(_)) {
+            response
+                .headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, RETRY_AFTER_SECONDS.into());
+        }
+        response
     }
 }
 
@@ -174,6 +200,9 @@ impl From<StoreError> for ApiError {
                 message,
             },
             StoreError::TooManyEpisodes(max) => ApiError::TooManyEpisodes(max),
+            StoreError::ModelMismatch { episode, served } => ApiError::ModelMismatch { episode, served },
+            StoreError::Unavailable(why) => ApiError::StoreUnavailable(why),
+            StoreError::Corrupt(why) => ApiError::Internal(why),
             StoreError::Policy(e) => e.into(),
         }
     }

@@ -9,6 +9,8 @@
 //! | `bftq_infeasible_decisions_total` | counter | | decisions where no action met the budget |
 //! | `bftq_clamped_budgets_total` | counter | | decisions whose budget was above the model's grid |
 //! | `bftq_model_info` | gauge | `fingerprint`, `algorithm`, `mode` | 1: the model served |
+//! | `bftq_store_call_duration_seconds` | histogram | `op`, `store` | seconds per episode-store call (`start`, `act`, `get`, `end`, `live`, `ready`) |
+//! | `bftq_store_errors_total` | counter | `kind` | store failures: `unavailable`, `corrupt` |
 //!
 //! `route` is the matched path template (`/v1/episodes/{id}/act`), never the
 //! raw path, or `unmatched` for an unknown path; `method` is one of the
@@ -44,6 +46,14 @@ const DECISIONS: &str = "bftq_decisions_total";
 const INFEASIBLE: &str = "bftq_infeasible_decisions_total";
 const CLAMPED: &str = "bftq_clamped_budgets_total";
 const MODEL_INFO: &str = "bftq_model_info";
+const STORE_DURATION: &str = "bftq_store_call_duration_seconds";
+const STORE_ERRORS: &str = "bftq_store_errors_total";
+
+/// The episode store's calls, as `bftq_store_call_duration_seconds` labels them.
+pub(crate) const STORE_OPS: [&str; 6] = ["start", "act", "get", "end", "live", "ready"];
+/// The store failures `bftq_store_errors_total` counts (the others are
+/// answers: an unknown episode, a step conflict...).
+const STORE_ERROR_KINDS: [&str; 2] = ["unavailable", "corrupt"];
 
 /// Upper bounds of the latency buckets, in seconds: an act takes tens of
 /// µs, a request held by a slow client up to the timeout.
@@ -72,6 +82,8 @@ pub(crate) struct ModelLabels<'a> {
     pub fingerprint: &'a str,
     pub algorithm: &'a str,
     pub mode: &'a str,
+    /// `memory` or `redis`: the `store` label of the store's metrics.
+    pub store: &'static str,
 }
 
 /// One server's metrics.
@@ -87,6 +99,10 @@ pub(crate) struct Metrics {
     decisions: Vec<Counter>,
     infeasible: Counter,
     clamped: Counter,
+    /// One per [`STORE_OPS`].
+    store_duration: Vec<Histogram>,
+    /// One per [`STORE_ERROR_KINDS`].
+    store_errors: Vec<Counter>,
 }
 
 impl fmt::Debug for Metrics {
@@ -107,6 +123,7 @@ impl Metrics {
     ) -> Result<Self, ServerError> {
         let recorder = PrometheusBuilder::new()
             .set_buckets_for_metric(Matcher::Full(DURATION.to_string()), BUCKETS)
+            .and_then(|b| b.set_buckets_for_metric(Matcher::Full(STORE_DURATION.to_string()), BUCKETS))
             .map_err(|e| ServerError::Config(format!("cannot set up the metrics: {e}")))?
             .build_recorder();
         describe(&recorder);
@@ -135,7 +152,20 @@ impl Metrics {
                 unique.push(r);
             }
         }
+        let store_duration = STORE_OPS
+            .iter()
+            .map(|op| {
+                let labels = vec![Label::new("op", *op), Label::new("store", model.store)];
+                recorder.register_histogram(&Key::from_parts(STORE_DURATION, labels), &METADATA)
+            })
+            .collect();
+        let store_errors = STORE_ERROR_KINDS
+            .iter()
+            .map(|kind| counter(STORE_ERRORS, vec![Label::new("kind", *kind)]))
+            .collect();
         Ok(Metrics {
+            store_duration,
+            store_errors,
             handle: recorder.handle(),
             recorder,
             routes: unique,
@@ -202,9 +232,30 @@ impl Metrics {
         }
     }
 
-    /// Every metric in the Prometheus text format, with `live` episodes.
-    pub(crate) fn render(&self, live: usize) -> String {
-        self.live.set(live as f64);
+    /// Times one call of the episode store and counts its failure, if any.
+    pub(crate) fn store_call(&self, op: &'static str, elapsed: Duration, error: Option<&super::StoreError>) {
+        if let Some(h) = STORE_OPS
+            .iter()
+            .position(|o| *o == op)
+            .and_then(|i| self.store_duration.get(i))
+        {
+            h.record(elapsed.as_secs_f64());
+        }
+        let kind = error.map(super::StoreError::kind);
+        if let Some(c) = kind
+            .and_then(|k| STORE_ERROR_KINDS.iter().position(|e| *e == k))
+            .and_then(|i| self.store_errors.get(i))
+        {
+            c.increment(1);
+        }
+    }
+
+    /// Every metric in the Prometheus text format, with `live` episodes
+    /// (none: the gauge keeps its last value).
+    pub(crate) fn render(&self, live: Option<usize>) -> String {
+        if let Some(live) = live {
+            self.live.set(live as f64);
+        }
         self.handle.render()
     }
 
@@ -216,7 +267,7 @@ impl Metrics {
 }
 
 fn describe(recorder: &PrometheusRecorder) {
-    let help: [(&'static str, Option<Unit>, &'static str); 7] = [
+    let help: [(&'static str, Option<Unit>, &'static str); 9] = [
         (
             REQUESTS,
             Some(Unit::Count),
@@ -248,10 +299,20 @@ fn describe(recorder: &PrometheusRecorder) {
             "Decisions whose budget was above the model's grid and lowered to its top.",
         ),
         (MODEL_INFO, None, "The model served (always 1)."),
+        (
+            STORE_DURATION,
+            Some(Unit::Seconds),
+            "Episode store call latency by operation and store (memory or redis).",
+        ),
+        (
+            STORE_ERRORS,
+            Some(Unit::Count),
+            "Episode store failures by kind: unavailable (Redis unreachable or slow), corrupt (an unreadable record).",
+        ),
     ];
     for (name, unit, text) in help {
         let name = KeyName::from_const_str(name);
-        if name.as_str() == DURATION {
+        if name.as_str() == DURATION || name.as_str() == STORE_DURATION {
             recorder.describe_histogram(name, unit, text.into());
         } else if name.as_str() == LIVE || name.as_str() == MODEL_INFO {
             recorder.describe_gauge(name, unit, text.into());
@@ -293,6 +354,7 @@ mod tests {
             fingerprint: "f00",
             algorithm: "bftq",
             mode: "fitted",
+            store: "memory",
         };
         let m = Metrics::new(&["/a", "/b/{id}", "/b/{id}"], &["left".into(), "right".into()], model);
         m.unwrap_or_else(|e| panic!("{e}"))
@@ -311,7 +373,7 @@ mod tests {
         answer(Some("/nope"), &Method::GET, StatusCode::NOT_FOUND);
         let brew = Method::from_bytes(b"BREW").unwrap_or(Method::GET);
         answer(Some("/a"), &brew, StatusCode::METHOD_NOT_ALLOWED);
-        let text = m.render(3);
+        let text = m.render(Some(3));
         for line in [
             r#"bftq_http_requests_total{route="/b/{id}",method="POST",status="200"} 2"#,
             r#"bftq_http_requests_total{route="unmatched",method="GET",status="404"} 2"#,

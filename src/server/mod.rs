@@ -38,7 +38,10 @@ pub use domain::{Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
 pub use state::{AppState, Shared};
-pub use store::{Acted, Clock, EpisodeStore, EpisodeView, ManualClock, StoreConfig, StoreError, SystemClock};
+pub use store::{
+    Acted, Clock, EpisodeStore, EpisodeView, Episodes, ManualClock, RedisStore, StoreConfig, StoreError, StoreSpec,
+    SystemClock,
+};
 
 use std::future::{Future, IntoFuture};
 use std::io::Write;
@@ -77,7 +80,7 @@ pub fn serve(args: ServeArgs) -> Result<(), ServerError> {
     runtime.block_on(async move {
         let addr = config.listener.local_addr().map_err(ServerError::Serve)?;
         let listener = tokio::net::TcpListener::from_std(config.listener).map_err(ServerError::Serve)?;
-        let state = AppState::new(config.model, config.settings)?;
+        let state = AppState::open(config.model, config.settings).await?;
         // Before the line below: a signal right after it must find its handler.
         let shutdown = shutdown_signal()?;
         let mut out = std::io::stdout().lock();
@@ -179,7 +182,9 @@ fn request_span(req: &Request) -> tracing::Span {
 
 /// Removes expired episodes every `sweep_every`, until aborted.
 async fn sweep_forever(state: AppState) {
-    let mut tick = tokio::time::interval(state.settings().sweep_every);
+    // The first sweep one period after the start, not at once.
+    let every = state.settings().sweep_every;
+    let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + every, every);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tick.tick().await;

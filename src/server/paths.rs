@@ -5,6 +5,7 @@
 
 pub(crate) const ROUTES: &[(&str, &str)] = &[
     ("GET", "/health"),
+    ("GET", "/ready"),
     ("GET", "/metrics"),
     ("GET", "/v1/model"),
     ("POST", "/v1/episodes"),

@@ -34,6 +34,25 @@ pub fn model() -> &'static Model {
     })
 }
 
+/// Another small model of the same world (another batch seed): a second
+/// fingerprint.
+pub fn other_model() -> &'static Model {
+    static MODEL: OnceLock<Model> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let batch = generate(&World::paper_5x5(), 3000, 2);
+        let params = TrainParams {
+            regressor: ForestParams {
+                trees: 5,
+                ..Default::default()
+            },
+            iterations: 8,
+            action_names: Some(vec!["move_right".into(), "move_bottom".into(), "dont_move".into()]),
+            ..Default::default()
+        };
+        Model::train(&batch, params, &mut ()).unwrap()
+    })
+}
+
 /// Settings for tests: the defaults of `bftq serve`.
 pub fn settings() -> Settings {
     Settings::default()

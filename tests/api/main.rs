@@ -3,6 +3,8 @@
 #![allow(clippy::unwrap_used, reason = "a failing test should panic")]
 
 mod helpers;
+#[path = "../common/redis.rs"]
+mod redis_server;
 
 mod controller;
 mod determinism;
@@ -15,6 +17,7 @@ mod limits;
 mod metrics;
 mod openapi;
 mod process;
+mod replicas;
 mod routes;
 mod spec;
 mod spec_doc;

@@ -36,7 +36,7 @@ fn the_spec_lists_exactly_the_server_routes() {
     let extra: Vec<_> = documented.difference(&server).collect();
     assert!(missing.is_empty(), "served but not in the spec: {missing:?}");
     assert!(extra.is_empty(), "in the spec but not served: {extra:?}");
-    assert_eq!(server.len(), 8, "{server:?}");
+    assert_eq!(server.len(), 9, "{server:?}");
 }
 
 /// Each documented operation answers (with the spec's own request example,

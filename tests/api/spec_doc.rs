@@ -42,6 +42,14 @@ fn every_error() -> Vec<(ApiError, &'static str)> {
         ),
         (ApiError::TooManyEpisodes(5), "TooManyEpisodesError"),
         (ApiError::Overloaded, "OverloadedError"),
+        (
+            ApiError::ModelMismatch {
+                episode: "a".into(),
+                served: "b".into(),
+            },
+            "ModelMismatchError",
+        ),
+        (ApiError::StoreUnavailable("refused".into()), "StoreUnavailableError"),
         (ApiError::Internal("secret".into()), "InternalError"),
     ]
 }

@@ -42,7 +42,9 @@ async fn episodes_create(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<CreateBody>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let episode = app.store.start(body.budget, body.seed.map(|s| s.0))?;
+    let episode = app
+        .stored("start", app.store.start(body.budget, body.seed.map(|s| s.0)))
+        .await?;
     let location = format!("/v1/episodes/{}", episode.episode_id);
     Ok((
         StatusCode::CREATED,
@@ -62,9 +64,10 @@ async fn episodes_act(
     let policy = &app.policy;
     // A bad state is refused before it can touch the episode.
     policy.check(&body.state, 0.0)?;
-    let acted = app.store.act(id, &body.state, body.step.map(|s| s.0), |stepper| {
-        stepper.decide(policy, &body.state, app.settings.mode)
-    })?;
+    let decide = |stepper: &crate::policy::Stepper| stepper.decide(policy, &body.state, app.settings.mode);
+    let acted = app
+        .stored("act", app.store.act(id, &body.state, body.step.map(|s| s.0), decide))
+        .await?;
     // A retried step is the same decision again, not a new one.
     if !acted.retry {
         app.metrics.decided(&acted.decision);
@@ -73,11 +76,11 @@ async fn episodes_act(
 }
 
 async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<Response, ApiError> {
-    let episode = app.store.get(id)?;
+    let episode = app.stored("get", app.store.get(id)).await?;
     Ok(extract::Json(EpisodeAnswer::new(&episode)).into_response())
 }
 
 async fn episodes_delete(State(app): State<AppState>, id: EpisodeId) -> Result<StatusCode, ApiError> {
-    app.store.end(id)?;
+    app.stored("end", app.store.end(id)).await?;
     Ok(StatusCode::NO_CONTENT)
 }

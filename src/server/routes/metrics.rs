@@ -12,7 +12,10 @@ pub(super) fn routes() -> Vec<Route> {
     vec![Route::get("/metrics", metrics_get)]
 }
 
+/// With Redis, the live count is every replica's; when Redis cannot be
+/// reached the gauge keeps its last value and the failure is counted.
 async fn metrics_get(State(app): State<AppState>) -> impl IntoResponse {
-    let text = app.metrics.render(app.store.live());
+    let live = app.stored("live", app.store.live()).await.ok();
+    let text = app.metrics.render(live);
     ([(header::CONTENT_TYPE, CONTENT_TYPE)], text)
 }

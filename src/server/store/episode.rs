@@ -39,6 +39,66 @@ pub struct Acted {
     pub retry: bool,
 }
 
+impl Acted {
+    pub(super) fn advanced(before: Stepper, decision: Decision) -> Self {
+        Acted {
+            budget: before.budget(),
+            step: before.step(),
+            decision,
+            retry: false,
+        }
+    }
+
+    pub(super) fn retried(before: Stepper, decision: Decision) -> Self {
+        Acted {
+            retry: true,
+            ..Acted::advanced(before, decision)
+        }
+    }
+}
+
+/// What an act on an episode does, whatever store keeps it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Plan {
+    /// Decide the next step and move the budget chain on.
+    Advance,
+    /// A retry of the last step (same step, same state): decide it again
+    /// from the stepper it had, and change nothing.
+    Retry(Stepper),
+}
+
+/// The plan of an act for `step` (none: the next) at `state`, on an
+/// episode at `stepper` whose last act was played from `last` (its stepper
+/// then, and its state); a step that is neither the next nor a retry of the
+/// last is a conflict.
+pub(super) fn plan(
+    stepper: &Stepper,
+    last: Option<(&Stepper, &[f64])>,
+    step: Option<u64>,
+    state: &[f64],
+) -> Result<Plan, StoreError> {
+    let next = stepper.step();
+    let step = match step {
+        Some(step) if step != next => step,
+        _ => return Ok(Plan::Advance),
+    };
+    let conflict = |message: String| StoreError::StepConflict {
+        expected: next,
+        found: step,
+        message,
+    };
+    // The last act, when there is one, is step `next - 1`.
+    let retried = step.checked_add(1) == Some(next);
+    match last {
+        Some((before, played)) if retried && played == state => Ok(Plan::Retry(*before)),
+        Some(_) if retried => Err(conflict(format!("step {step} was already played with another state"))),
+        _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
+        _ => Err(conflict(format!(
+            "step {step} is stale: the next step is {next}, and only the last one can be retried"
+        ))),
+    }
+}
+
 /// The last act, to answer a retry of its step by deciding it again from
 /// the same inputs: an episode keeps no decision.
 #[derive(Debug)]
@@ -107,66 +167,25 @@ impl Episode {
     where
         F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
     {
-        match step {
-            Some(step) if step != self.stepper.step() => self.replay(step, state, now, decide),
-            _ => self.advance(state, now, decide),
-        }
-    }
-
-    /// Decides the next step and moves the budget chain on.
-    fn advance<F>(&mut self, state: &[f64], now: Instant, decide: F) -> Result<Acted, StoreError>
-    where
-        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
-    {
-        let before = self.stepper;
-        let decision = decide(&before)?;
-        self.stepper.advance(&decision);
-        // The last state's buffer is reused: no allocation per act.
-        let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
-        kept.clear();
-        kept.extend_from_slice(state);
-        self.last = Some(Last { before, state: kept });
-        self.touch(now);
-        Ok(Acted {
-            budget: before.budget(),
-            step: before.step(),
-            decision,
-            retry: false,
-        })
-    }
-
-    /// An act for a `step` other than the next: the last act decided again
-    /// from its inputs if it is a retry of it (same step, same state), else
-    /// a conflict.
-    fn replay<F>(&mut self, step: u64, state: &[f64], now: Instant, decide: F) -> Result<Acted, StoreError>
-    where
-        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
-    {
-        let next = self.stepper.step();
-        let conflict = |message: String| StoreError::StepConflict {
-            expected: next,
-            found: step,
-            message,
-        };
-        // The last act, when there is one, is step `next - 1`.
-        let retried = step.checked_add(1) == Some(next);
-        match &self.last {
-            Some(last) if retried && last.state == state => {
-                let before = last.before;
+        let last = self.last.as_ref().map(|l| (&l.before, l.state.as_slice()));
+        match plan(&self.stepper, last, step, state)? {
+            Plan::Retry(before) => {
                 let decision = decide(&before)?;
                 self.touch(now);
-                Ok(Acted {
-                    budget: before.budget(),
-                    step,
-                    decision,
-                    retry: true,
-                })
+                Ok(Acted::retried(before, decision))
             }
-            Some(_) if retried => Err(conflict(format!("step {step} was already played with another state"))),
-            _ if step > next => Err(conflict(format!("step {step} skips ahead: the next step is {next}"))),
-            _ => Err(conflict(format!(
-                "step {step} is stale: the next step is {next}, and only the last one can be retried"
-            ))),
+            Plan::Advance => {
+                let before = self.stepper;
+                let decision = decide(&before)?;
+                self.stepper.advance(&decision);
+                // The last state's buffer is reused: no allocation per act.
+                let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
+                kept.clear();
+                kept.extend_from_slice(state);
+                self.last = Some(Last { before, state: kept });
+                self.touch(now);
+                Ok(Acted::advanced(before, decision))
+            }
         }
     }
 

@@ -14,7 +14,33 @@ pub enum StoreError {
     StepConflict { expected: u64, found: u64, message: String },
     #[error("too many live episodes (at most {0})")]
     TooManyEpisodes(usize),
+    /// The episode runs on a model this server does not serve.
+    #[error("episode runs on model {episode}, this server serves {served}")]
+    ModelMismatch { episode: String, served: String },
+    /// The store cannot be reached (Redis down, a timeout): nothing changed
+    /// that the store did not acknowledge.
+    #[error("the episode store is unavailable: {0}")]
+    Unavailable(String),
+    /// The store holds something this build cannot read.
+    #[error("the episode store holds a record this build cannot read: {0}")]
+    Corrupt(String),
     /// The decision failed: nothing changed.
     #[error(transparent)]
     Policy(#[from] PolicyError),
+}
+
+impl StoreError {
+    /// A short name of the kind, for metrics.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            StoreError::UnknownEpisode(_) => "unknown_episode",
+            StoreError::EpisodeEnded(_) => "episode_ended",
+            StoreError::StepConflict { .. } => "step_conflict",
+            StoreError::TooManyEpisodes(_) => "too_many_episodes",
+            StoreError::ModelMismatch { .. } => "model_mismatch",
+            StoreError::Unavailable(_) => "unavailable",
+            StoreError::Corrupt(_) => "corrupt",
+            StoreError::Policy(_) => "policy",
+        }
+    }
 }

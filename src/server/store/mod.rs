@@ -23,10 +23,12 @@
 mod clock;
 mod episode;
 mod error;
+mod redis;
 
 pub use clock::{Clock, ManualClock, SystemClock};
 pub use episode::{Acted, EpisodeView};
 pub use error::StoreError;
+pub use redis::RedisStore;
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -40,6 +42,150 @@ use super::domain::{Budget, Entropy, EpisodeId};
 use crate::policy::{Decision, PolicyError, Stepper};
 
 const SHARDS: usize = 64;
+
+/// Where `bftq serve` keeps its episodes (`--store`).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum StoreSpec {
+    /// This process's memory: fastest; a restart loses every episode, and
+    /// replicas do not share them.
+    #[default]
+    Memory,
+    /// Redis at `url` (`redis://HOST:PORT[/DB]`), keys under `prefix:`:
+    /// shared by every replica, kept across restarts.
+    Redis { url: String, prefix: String },
+}
+
+impl StoreSpec {
+    /// `memory`, or a `redis://` URL with the key prefix `prefix`.
+    pub fn parse(store: &str, prefix: &str) -> Result<Self, String> {
+        if store == "memory" {
+            return Ok(StoreSpec::Memory);
+        }
+        if !(store.starts_with("redis://") || store.starts_with("rediss://")) {
+            return Err(format!("--store {store:?}: expected memory or redis://HOST:PORT[/DB]"));
+        }
+        let prefix_ok = !prefix.is_empty() && prefix.bytes().all(|b| b.is_ascii_graphic() && b != b':');
+        if !prefix_ok {
+            return Err(format!(
+                "--store-prefix {prefix:?}: expected printable ASCII without ':' or spaces"
+            ));
+        }
+        Ok(StoreSpec::Redis {
+            url: store.to_string(),
+            prefix: prefix.to_string(),
+        })
+    }
+}
+
+/// The episodes of a server, in memory or in Redis: the same answers to
+/// the same calls (one behavioural suite runs against both).
+#[derive(Debug)]
+pub enum Episodes {
+    Memory(EpisodeStore),
+    Redis(Box<RedisStore>),
+}
+
+impl Episodes {
+    /// Opens the store `spec` names; a Redis store must be reachable now.
+    pub async fn open(
+        spec: &StoreSpec,
+        config: StoreConfig,
+        model_version: &str,
+        clock: Arc<dyn Clock>,
+    ) -> Result<Self, StoreError> {
+        Ok(match spec {
+            StoreSpec::Memory => Episodes::Memory(EpisodeStore::with_clock(config, model_version, clock)),
+            StoreSpec::Redis { url, prefix } => {
+                Episodes::Redis(Box::new(RedisStore::connect(url, prefix, config, model_version).await?))
+            }
+        })
+    }
+
+    /// `memory` or `redis`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Episodes::Memory(_) => "memory",
+            Episodes::Redis(_) => "redis",
+        }
+    }
+
+    /// The store's limits.
+    pub fn config(&self) -> &StoreConfig {
+        match self {
+            Episodes::Memory(s) => s.config(),
+            Episodes::Redis(s) => s.config(),
+        }
+    }
+
+    /// A seed for a request that gave none.
+    pub fn fresh_seed(&self) -> u64 {
+        match self {
+            Episodes::Memory(s) => s.fresh_seed(),
+            Episodes::Redis(s) => s.fresh_seed(),
+        }
+    }
+
+    /// Whether the store can be used now (Redis answers PING).
+    pub async fn ready(&self) -> Result<(), StoreError> {
+        match self {
+            Episodes::Memory(_) => Ok(()),
+            Episodes::Redis(s) => s.ping().await,
+        }
+    }
+
+    /// Live episodes (with Redis, every replica's).
+    pub async fn live(&self) -> Result<usize, StoreError> {
+        match self {
+            Episodes::Memory(s) => Ok(s.live()),
+            Episodes::Redis(s) => s.live().await,
+        }
+    }
+
+    /// Starts an episode with `budget`, and `seed` or a fresh one.
+    pub async fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, StoreError> {
+        match self {
+            Episodes::Memory(s) => s.start(budget, seed),
+            Episodes::Redis(s) => s.start(budget, seed).await,
+        }
+    }
+
+    /// Acts on episode `id` at `state` (see [`EpisodeStore::act`]); with
+    /// Redis, `decide` may be asked again when an act on another replica
+    /// moved the episode on first.
+    pub async fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, StoreError>
+    where
+        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        match self {
+            Episodes::Memory(s) => s.act(id, state, step, decide),
+            Episodes::Redis(s) => s.act(id, state, step, decide).await,
+        }
+    }
+
+    /// The episode `id` (reading it does not count as using it).
+    pub async fn get(&self, id: EpisodeId) -> Result<EpisodeView, StoreError> {
+        match self {
+            Episodes::Memory(s) => s.get(id),
+            Episodes::Redis(s) => s.get(id).await,
+        }
+    }
+
+    /// Ends episode `id`.
+    pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
+        match self {
+            Episodes::Memory(s) => s.end(id),
+            Episodes::Redis(s) => s.end(id).await,
+        }
+    }
+
+    /// Removes expired episodes of the memory store (Redis expires its own).
+    pub fn sweep(&self) -> usize {
+        match self {
+            Episodes::Memory(s) => s.sweep(),
+            Episodes::Redis(_) => 0,
+        }
+    }
+}
 
 /// Limits of the store.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,470 @@
+//! Episodes in Redis, shared by every `bftq serve` pointed at the same
+//! Redis and prefix: an act may reach any replica, retries included.
+//!
+//! Keys (`P` is `--store-prefix`):
+//!
+//! | key | type | what |
+//! |---|---|---|
+//! | `P:ep:{id}` | hash | `e`: the episode (postcard [`Record`]), `s`: its next step, `x`: `1` once ended |
+//! | `P:live` | sorted set | the live episodes' ids, scored by when they expire (ms) |
+//!
+//! Every write is one Lua script, atomic in Redis: creating checks the
+//! live-episode cap; an act is a compare-and-set on the step (the record is
+//! written only if the step is still the one the decision was made for; a
+//! lost race is decided again from the record the script returns); ending
+//! marks the episode and frees its slot. Expiry is Redis's own (`PEXPIRE`,
+//! refreshed by every use), and the sorted set's scores follow it, so a
+//! replica that dies leaves nothing behind. Time in the scripts is Redis's
+//! (`TIME`), so replicas' clocks need not agree.
+
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use redis::aio::ConnectionManager;
+use serde::{Deserialize, Serialize};
+
+use super::episode::{Acted, EpisodeView, Plan, plan};
+use super::{StoreConfig, StoreError};
+use crate::policy::{Decision, PolicyError, Stepper, VariantId};
+use crate::server::domain::{Budget, Entropy, EpisodeId};
+
+/// How long a store call may take before it counts as Redis being away.
+const CALL_TIMEOUT: Duration = Duration::from_secs(2);
+/// Lost compare-and-set races an act retries before it gives up (acts on
+/// one episode queue per replica, so a race is with another replica).
+const MAX_RACES: usize = 64;
+/// Acts on one episode within a replica wait for each other on one of
+/// these locks (by the id's bits), so that they do not race in Redis.
+const LOCK_STRIPES: usize = 1024;
+
+/// Creates an episode: `KEYS` episode, live set; `ARGV` record, ttl ms,
+/// max live, id. Returns 1, 0 (the cap is reached) or -1 (the id exists).
+const CREATE: &str = r"
+local t = redis.call('TIME')
+local now = t[1] * 1000 + math.floor(t[2] / 1000)
+redis.call('ZREMRANGEBYSCORE', KEYS[2], '-inf', now)
+if redis.call('ZCARD', KEYS[2]) >= tonumber(ARGV[3]) then return 0 end
+if redis.call('EXISTS', KEYS[1]) == 1 then return -1 end
+redis.call('HSET', KEYS[1], 'e', ARGV[1], 's', '0', 'x', '0')
+redis.call('PEXPIRE', KEYS[1], ARGV[2])
+redis.call('ZADD', KEYS[2], now + tonumber(ARGV[2]), ARGV[4])
+return 1
+";
+
+/// An act's compare-and-set: `KEYS` episode, live set; `ARGV` the step the
+/// decision was made at, the new record, the new step, ttl ms, id.
+/// Returns {1} (written), {0} (gone), {2} (ended), {3, record} (another
+/// act moved the episode on first: its record), each with a second element
+/// (nil but for 3).
+const ACT: &str = r"
+local cur = redis.call('HMGET', KEYS[1], 's', 'x')
+if not cur[1] then return {0, false} end
+if cur[2] == '1' then return {2, false} end
+if cur[1] ~= ARGV[1] then return {3, redis.call('HGET', KEYS[1], 'e')} end
+redis.call('HSET', KEYS[1], 'e', ARGV[2], 's', ARGV[3])
+redis.call('PEXPIRE', KEYS[1], ARGV[4])
+local t = redis.call('TIME')
+redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[4]), ARGV[5])
+return {1, false}
+";
+
+/// A use that changes nothing (a retry): the TTL refreshed. `KEYS`
+/// episode, live set; `ARGV` ttl ms, id. Returns 1, or 0 when gone.
+const TOUCH: &str = r"
+if redis.call('PEXPIRE', KEYS[1], ARGV[1]) == 0 then return 0 end
+if redis.call('HGET', KEYS[1], 'x') == '0' then
+  local t = redis.call('TIME')
+  redis.call('ZADD', KEYS[2], 'XX', t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
+end
+return 1
+";
+
+/// Ends an episode: `KEYS` episode, live set; `ARGV` ttl ms, id. Returns
+/// 1, 0 (gone) or 2 (already ended).
+const END: &str = r"
+local x = redis.call('HGET', KEYS[1], 'x')
+if not x then return 0 end
+if x == '1' then return 2 end
+redis.call('HSET', KEYS[1], 'x', '1')
+redis.call('PEXPIRE', KEYS[1], ARGV[1])
+redis.call('ZREM', KEYS[2], ARGV[2])
+return 1
+";
+
+/// Live episodes: `KEYS` live set. Drops the expired, counts the rest.
+const LIVE: &str = r"
+local t = redis.call('TIME')
+redis.call('ZREMRANGEBYSCORE', KEYS[1], '-inf', t[1] * 1000 + math.floor(t[2] / 1000))
+return redis.call('ZCARD', KEYS[1])
+";
+
+/// What is kept of an episode (postcard; floats keep their bits).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Record {
+    model_version: String,
+    seed: u64,
+    step: u64,
+    budget: f64,
+    variant: Option<usize>,
+    floor: Option<f64>,
+    created_ms: u64,
+    last_used_ms: u64,
+    /// The last act: its step's budget, variant and floor, and its state.
+    last: Option<LastAct>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct LastAct {
+    budget: f64,
+    variant: Option<usize>,
+    floor: Option<f64>,
+    state: Vec<f64>,
+}
+
+impl Record {
+    fn stepper(&self) -> Stepper {
+        Stepper::resume(
+            self.budget,
+            self.seed,
+            self.step,
+            self.variant.map(VariantId::new),
+            self.floor,
+        )
+    }
+
+    /// The stepper the last act was decided with, and its state.
+    fn last(&self) -> Option<(Stepper, &[f64])> {
+        let l = self.last.as_ref()?;
+        let step = self.step.checked_sub(1)?;
+        let before = Stepper::resume(l.budget, self.seed, step, l.variant.map(VariantId::new), l.floor);
+        Some((before, &l.state))
+    }
+
+    /// The record after `decision` was played at `state` from `before`.
+    fn advanced(&self, before: &Stepper, decision: &Decision, state: &[f64], now_ms: u64) -> Record {
+        let mut after = *before;
+        after.advance(decision);
+        Record {
+            step: after.step(),
+            budget: after.budget(),
+            variant: after.variant().map(VariantId::index),
+            floor: after.floor(),
+            last_used_ms: now_ms,
+            last: Some(LastAct {
+                budget: before.budget(),
+                variant: before.variant().map(VariantId::index),
+                floor: before.floor(),
+                state: state.to_vec(),
+            }),
+            ..self.clone()
+        }
+    }
+
+    fn view(&self, id: EpisodeId, ended: bool) -> EpisodeView {
+        let at = |ms: u64| UNIX_EPOCH + Duration::from_millis(ms);
+        EpisodeView {
+            episode_id: id,
+            budget: self.budget,
+            step: self.step,
+            ended,
+            seed: self.seed,
+            model_version: self.model_version.as_str().into(),
+            created_at: at(self.created_ms),
+            last_used_at: at(self.last_used_ms),
+            floor: self.floor,
+        }
+    }
+}
+
+fn now_ms() -> u64 {
+    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
+    u64::try_from(d.as_millis()).unwrap_or(u64::MAX)
+}
+
+/// The episode store in Redis.
+pub struct RedisStore {
+    conn: ConnectionManager,
+    prefix: String,
+    config: StoreConfig,
+    model_version: Arc<str>,
+    entropy: Entropy,
+    /// Held by an act for its read, decision and compare-and-set.
+    stripes: Box<[tokio::sync::Mutex<()>]>,
+    create: redis::Script,
+    act: redis::Script,
+    touch: redis::Script,
+    end: redis::Script,
+    live: redis::Script,
+}
+
+impl std::fmt::Debug for RedisStore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RedisStore")
+            .field("prefix", &self.prefix)
+            .field("config", &self.config)
+            .field("model_version", &self.model_version)
+            .finish_non_exhaustive()
+    }
+}
+
+fn unavailable(e: impl std::fmt::Display) -> StoreError {
+    StoreError::Unavailable(e.to_string())
+}
+
+impl RedisStore {
+    /// Connects to the Redis at `url` (`redis://HOST:PORT[/DB]`); keys start
+    /// with `prefix:`. Fails when Redis cannot be reached now; once
+    /// connected, the connection is re-made by itself whenever it drops.
+    pub async fn connect(
+        url: &str,
+        prefix: &str,
+        config: StoreConfig,
+        model_version: &str,
+    ) -> Result<Self, StoreError> {
+        let client = redis::Client::open(url).map_err(|e| StoreError::Unavailable(format!("{url}: {e}")))?;
+        let conn = tokio::time::timeout(CALL_TIMEOUT, client.get_connection_manager())
+            .await
+            .map_err(|_| StoreError::Unavailable(format!("{url}: no answer within {CALL_TIMEOUT:?}")))?
+            .map_err(|e| StoreError::Unavailable(format!("{url}: {e}")))?;
+        let store = RedisStore {
+            conn,
+            prefix: prefix.to_string(),
+            config,
+            model_version: model_version.into(),
+            entropy: Entropy::from_os(),
+            stripes: (0..LOCK_STRIPES).map(|_| tokio::sync::Mutex::new(())).collect(),
+            create: redis::Script::new(CREATE),
+            act: redis::Script::new(ACT),
+            touch: redis::Script::new(TOUCH),
+            end: redis::Script::new(END),
+            live: redis::Script::new(LIVE),
+        };
+        store.ping().await.map_err(|e| match e {
+            StoreError::Unavailable(why) => StoreError::Unavailable(format!("{url}: {why}")),
+            other => other,
+        })?;
+        Ok(store)
+    }
+
+    fn key(&self, id: EpisodeId) -> String {
+        format!("{}:ep:{id}", self.prefix)
+    }
+
+    fn live_key(&self) -> String {
+        format!("{}:live", self.prefix)
+    }
+
+    fn ttl_ms(&self) -> u64 {
+        u64::try_from(self.config.ttl.as_millis()).unwrap_or(u64::MAX).max(1)
+    }
+
+    /// The store's limits.
+    pub fn config(&self) -> &StoreConfig {
+        &self.config
+    }
+
+    /// A seed for a request that gave none.
+    pub fn fresh_seed(&self) -> u64 {
+        self.entropy.rng().next_u64()
+    }
+
+    /// Runs one Redis call within [`CALL_TIMEOUT`].
+    async fn call<T: redis::FromRedisValue>(
+        &self,
+        what: &str,
+        cmd: impl AsyncFnOnce(&mut ConnectionManager) -> redis::RedisResult<T>,
+    ) -> Result<T, StoreError> {
+        let mut conn = self.conn.clone();
+        match tokio::time::timeout(CALL_TIMEOUT, cmd(&mut conn)).await {
+            Ok(Ok(v)) => Ok(v),
+            Ok(Err(e)) => Err(unavailable(format_args!("redis {what}: {e}"))),
+            Err(_) => Err(unavailable(format_args!(
+                "redis {what}: no answer within {CALL_TIMEOUT:?}"
+            ))),
+        }
+    }
+
+    /// PING: is Redis there?
+    pub async fn ping(&self) -> Result<(), StoreError> {
+        let pong: String = self
+            .call("PING", async |c| redis::cmd("PING").query_async(c).await)
+            .await?;
+        if pong == "PONG" {
+            Ok(())
+        } else {
+            Err(unavailable(format_args!("PING answered {pong:?}")))
+        }
+    }
+
+    /// Live episodes (of this prefix, every replica's).
+    pub async fn live(&self) -> Result<usize, StoreError> {
+        let key = self.live_key();
+        let n: u64 = self
+            .call("live", async |c| self.live.key(&key).invoke_async(c).await)
+            .await?;
+        Ok(usize::try_from(n).unwrap_or(usize::MAX))
+    }
+
+    /// Starts an episode with `budget`, and `seed` or a fresh one.
+    pub async fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, StoreError> {
+        let mut rng = self.entropy.rng();
+        let seed = seed.unwrap_or_else(|| rng.next_u64());
+        let now = now_ms();
+        let record = Record {
+            model_version: self.model_version.to_string(),
+            seed,
+            step: 0,
+            budget: budget.get(),
+            variant: None,
+            floor: None,
+            created_ms: now,
+            last_used_ms: now,
+            last: None,
+        };
+        let blob = postcard::to_stdvec(&record).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        let (ttl, live, max) = (self.ttl_ms(), self.live_key(), self.config.max_episodes);
+        loop {
+            let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));
+            let key = self.key(id);
+            let created: i64 = self
+                .call("create", async |c| {
+                    self.create
+                        .key(&key)
+                        .key(&live)
+                        .arg(&blob)
+                        .arg(ttl)
+                        .arg(max)
+                        .arg(id.to_string())
+                        .invoke_async(c)
+                        .await
+                })
+                .await?;
+            match created {
+                1 => return Ok(record.view(id, false)),
+                0 => return Err(StoreError::TooManyEpisodes(max)),
+                _ => continue, // an id drawn twice: draw again
+            }
+        }
+    }
+
+    /// The episode's record and whether it has ended.
+    async fn read(&self, id: EpisodeId) -> Result<(Record, bool), StoreError> {
+        let key = self.key(id);
+        let (blob, ended): (Option<Vec<u8>>, Option<String>) = self
+            .call("read", async |c| {
+                redis::cmd("HMGET").arg(&key).arg("e").arg("x").query_async(c).await
+            })
+            .await?;
+        let blob = blob.ok_or(StoreError::UnknownEpisode(id))?;
+        Ok((decode(&blob)?, ended.as_deref() == Some("1")))
+    }
+
+    /// The episode `id` (reading it does not count as using it).
+    pub async fn get(&self, id: EpisodeId) -> Result<EpisodeView, StoreError> {
+        let (record, ended) = self.read(id).await?;
+        Ok(record.view(id, ended))
+    }
+
+    /// Acts on episode `id` at `state`, as [`super::EpisodeStore::act`]
+    /// does; a race lost to an act on another replica is decided again from
+    /// the episode as that act left it.
+    pub async fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, StoreError>
+    where
+        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        let _queued = self.stripes[id.shard(LOCK_STRIPES)].lock().await;
+        let (mut record, ended) = self.read(id).await?;
+        if ended {
+            return Err(StoreError::EpisodeEnded(id));
+        }
+        let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
+        for _ in 0..MAX_RACES {
+            if *record.model_version != *self.model_version {
+                return Err(StoreError::ModelMismatch {
+                    episode: record.model_version,
+                    served: self.model_version.to_string(),
+                });
+            }
+            let stepper = record.stepper();
+            let last = record.last();
+            match plan(
+                &stepper,
+                last.as_ref().map(|(before, played)| (before, *played)),
+                step,
+                state,
+            )? {
+                Plan::Retry(before) => {
+                    let decision = decide(&before)?;
+                    let touched: i64 = self
+                        .call("touch", async |c| {
+                            self.touch
+                                .key(&key)
+                                .key(&live)
+                                .arg(ttl)
+                                .arg(id.to_string())
+                                .invoke_async(c)
+                                .await
+                        })
+                        .await?;
+                    if touched == 0 {
+                        return Err(StoreError::UnknownEpisode(id));
+                    }
+                    return Ok(Acted::retried(before, decision));
+                }
+                Plan::Advance => {
+                    let decision = decide(&stepper)?;
+                    let next = record.advanced(&stepper, &decision, state, now_ms());
+                    let blob = postcard::to_stdvec(&next).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                    let (code, current): (i64, Option<Vec<u8>>) = self
+                        .call("act", async |c| {
+                            self.act
+                                .key(&key)
+                                .key(&live)
+                                .arg(stepper.step())
+                                .arg(&blob)
+                                .arg(next.step)
+                                .arg(ttl)
+                                .arg(id.to_string())
+                                .invoke_async(c)
+                                .await
+                        })
+                        .await?;
+                    match (code, current) {
+                        (1, _) => return Ok(Acted::advanced(stepper, decision)),
+                        (2, _) => return Err(StoreError::EpisodeEnded(id)),
+                        (3, Some(current)) => record = decode(&current)?,
+                        _ => return Err(StoreError::UnknownEpisode(id)),
+                    }
+                }
+            }
+        }
+        Err(unavailable(format_args!(
+            "episode {id}: {MAX_RACES} acts in a row lost a race"
+        )))
+    }
+
+    /// Ends episode `id`.
+    pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
+        let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
+        let code: i64 = self
+            .call("end", async |c| {
+                self.end
+                    .key(&key)
+                    .key(&live)
+                    .arg(ttl)
+                    .arg(id.to_string())
+                    .invoke_async(c)
+                    .await
+            })
+            .await?;
+        match code {
+            1 => Ok(()),
+            2 => Err(StoreError::EpisodeEnded(id)),
+            _ => Err(StoreError::UnknownEpisode(id)),
+        }
+    }
+}
+
+fn decode(blob: &[u8]) -> Result<Record, StoreError> {
+    postcard::from_bytes(blob).map_err(|e| StoreError::Corrupt(format!("an episode record: {e}")))
+}

@@ -1,0 +1,329 @@
+//! The episode stores' behaviour: one suite, run against the memory store
+//! and against a real Redis (Debian's `redis-server` on a free port), and
+//! what only Redis does (expiry by Redis, key prefixes, other models'
+//! episodes, Redis going away and coming back).
+#![allow(clippy::unwrap_used, reason = "a failing test should panic")]
+
+#[path = "common/redis.rs"]
+mod redis_server;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use bftq::policy::{Decision, Floor, PolicyError, Stepper, VariantId};
+use bftq::server::{Budget, EpisodeId, Episodes, StoreConfig, StoreError, StoreSpec, SystemClock};
+use redis_server::Redis;
+
+fn config(max_episodes: usize) -> StoreConfig {
+    StoreConfig {
+        ttl: Duration::from_secs(60),
+        max_episodes,
+        sweep_every: Duration::from_secs(1),
+    }
+}
+
+/// A decision passing on 90% of the budget; its action is the step mod 3.
+fn halve(stepper: &Stepper) -> Result<Decision, PolicyError> {
+    let budget = stepper.budget();
+    Ok(Decision {
+        action: (stepper.step() % 3) as usize,
+        action_name: "a".into(),
+        probabilities: vec![1.0],
+        next_budgets: vec![budget * 0.9],
+        next_budget: budget * 0.9,
+        expected_reward: stepper.seed() as f64,
+        expected_cost: 0.0,
+        infeasible: false,
+        budget_clamped: false,
+        budget_used: budget,
+        mode: "fitted",
+        floor: None,
+    })
+}
+
+/// `halve` on a model with floors, whose first step picks variant 2.
+fn halve_floored(stepper: &Stepper) -> Result<Decision, PolicyError> {
+    let variant = stepper.variant().unwrap_or(VariantId::new(2));
+    Ok(Decision {
+        floor: Some(Floor {
+            variant,
+            price: variant.index() as f64,
+        }),
+        ..halve(stepper)?
+    })
+}
+
+fn budget(b: f64) -> Budget {
+    Budget::new(b).unwrap()
+}
+
+/// The stores of the suite: memory, and Redis when redis-server is here.
+async fn stores(max_episodes: usize, model: &str) -> Vec<(Episodes, Option<Redis>)> {
+    let mut out = Vec::new();
+    let memory = Episodes::open(&StoreSpec::Memory, config(max_episodes), model, Arc::new(SystemClock));
+    out.push((memory.await.unwrap(), None));
+    if let Some(redis) = Redis::start() {
+        let spec = StoreSpec::Redis {
+            url: redis.url(),
+            prefix: "suite".into(),
+        };
+        let store = Episodes::open(&spec, config(max_episodes), model, Arc::new(SystemClock));
+        out.push((store.await.unwrap(), Some(redis)));
+    }
+    out
+}
+
+#[tokio::test]
+async fn acts_advance_the_step_and_the_budget_chain() {
+    for (s, _redis) in stores(10, "m1").await {
+        let e = s.start(budget(1.0), Some(7)).await.unwrap();
+        assert_eq!((e.step, e.seed, e.budget, e.ended), (0, 7, 1.0, false), "{}", s.kind());
+        assert_eq!(&*e.model_version, "m1");
+        let a = s.act(e.episode_id, &[0.0], None, halve).await.unwrap();
+        assert_eq!((a.step, a.budget, a.retry), (0, 1.0, false));
+        let b = s.act(e.episode_id, &[0.5], Some(1), halve).await.unwrap();
+        assert_eq!((b.step, b.budget), (1, 0.9));
+        let v = s.get(e.episode_id).await.unwrap();
+        // Floats keep their bits through the store.
+        assert_eq!((v.step, v.budget), (2, 1.0 * 0.9 * 0.9), "{}", s.kind());
+    }
+}
+
+#[tokio::test]
+async fn a_retry_decides_the_same_step_again_and_changes_nothing() {
+    for (s, _redis) in stores(10, "m1").await {
+        let id = s.start(budget(1.0), Some(5)).await.unwrap().episode_id;
+        let first = s.act(id, &[1.0, 2.0], Some(0), halve_floored).await.unwrap();
+        let retried = s
+            .act(id, &[1.0, 2.0], Some(0), |st: &Stepper| {
+                // Step 0 is decided without a floor, as it was.
+                assert_eq!((st.step(), st.budget(), st.variant()), (0, 1.0, None));
+                halve_floored(st)
+            })
+            .await
+            .unwrap();
+        assert!(retried.retry, "{}", s.kind());
+        assert_eq!(retried.decision, first.decision);
+        s.act(id, &[1.0, 2.0], Some(1), halve_floored).await.unwrap();
+        let before = s.get(id).await.unwrap();
+        let again = s
+            .act(id, &[1.0, 2.0], Some(1), |st: &Stepper| {
+                assert_eq!((st.step(), st.variant(), st.seed()), (1, Some(VariantId::new(2)), 5));
+                halve_floored(st)
+            })
+            .await
+            .unwrap();
+        assert_eq!(
+            (again.step, again.budget, again.retry),
+            (1, first.decision.next_budget, true)
+        );
+        let after = s.get(id).await.unwrap();
+        assert_eq!(
+            (after.step, after.budget, after.floor),
+            (before.step, before.budget, before.floor)
+        );
+        assert_eq!(after.floor, Some(2.0), "{}", s.kind());
+        for (step, state) in [(0, [1.0, 2.0]), (1, [9.0, 2.0]), (5, [1.0, 2.0])] {
+            let e = s.act(id, &state, Some(step), halve).await.unwrap_err();
+            assert!(
+                matches!(e, StoreError::StepConflict { expected: 2, .. }),
+                "{} {e:?}",
+                s.kind()
+            );
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_failed_decision_changes_nothing() {
+    for (s, _redis) in stores(10, "m1").await {
+        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+        let e = s
+            .act(id, &[0.0], None, |_: &Stepper| Err(PolicyError::Budget(-1.0)))
+            .await;
+        assert_eq!(e.unwrap_err(), StoreError::Policy(PolicyError::Budget(-1.0)));
+        assert_eq!(s.get(id).await.unwrap().step, 0);
+    }
+}
+
+#[tokio::test]
+async fn ended_and_unknown_episodes() {
+    for (s, _redis) in stores(2, "m1").await {
+        let a = s.start(budget(1.0), None).await.unwrap().episode_id;
+        s.start(budget(1.0), None).await.unwrap();
+        assert_eq!(s.live().await.unwrap(), 2, "{}", s.kind());
+        let full = s.start(budget(1.0), None).await.unwrap_err();
+        assert_eq!(full, StoreError::TooManyEpisodes(2));
+        s.end(a).await.unwrap();
+        assert!(s.get(a).await.unwrap().ended);
+        assert_eq!(
+            s.act(a, &[0.0], None, halve).await.unwrap_err(),
+            StoreError::EpisodeEnded(a)
+        );
+        assert_eq!(s.end(a).await.unwrap_err(), StoreError::EpisodeEnded(a));
+        assert_eq!(s.live().await.unwrap(), 1);
+        s.start(budget(1.0), None).await.unwrap();
+        let unknown: EpisodeId = "00000000000000000000000000000001".parse().unwrap();
+        assert_eq!(s.get(unknown).await.unwrap_err(), StoreError::UnknownEpisode(unknown));
+        assert_eq!(
+            s.act(unknown, &[0.0], None, halve).await.unwrap_err(),
+            StoreError::UnknownEpisode(unknown)
+        );
+        assert_eq!(s.end(unknown).await.unwrap_err(), StoreError::UnknownEpisode(unknown));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn parallel_acts_on_one_episode_are_serialized() {
+    for (s, _redis) in stores(10, "m1").await {
+        let s = Arc::new(s);
+        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+        let tasks: Vec<_> = (0..40)
+            .map(|_| {
+                let s = s.clone();
+                tokio::spawn(async move { s.act(id, &[0.0], None, halve).await.unwrap() })
+            })
+            .collect();
+        let mut acts = Vec::new();
+        for t in tasks {
+            acts.push(t.await.unwrap());
+        }
+        acts.sort_by_key(|a| a.step);
+        assert_eq!(
+            acts.iter().map(|a| a.step).collect::<Vec<_>>(),
+            (0..40).collect::<Vec<_>>(),
+            "{}",
+            s.kind()
+        );
+        for w in acts.windows(2) {
+            assert_eq!(w[1].budget, w[0].decision.next_budget);
+        }
+        assert_eq!(s.get(id).await.unwrap().step, 40);
+    }
+}
+
+/// Two Redis stores on one Redis and prefix: two replicas.
+async fn replicas(redis: &Redis, models: [&str; 2], prefix: &str) -> (Episodes, Episodes) {
+    let spec = StoreSpec::Redis {
+        url: redis.url(),
+        prefix: prefix.into(),
+    };
+    let open = |m| Episodes::open(&spec, config(100), m, Arc::new(SystemClock));
+    (open(models[0]).await.unwrap(), open(models[1]).await.unwrap())
+}
+
+#[tokio::test]
+async fn replicas_share_episodes_and_refuse_another_models() {
+    let Some(redis) = Redis::start() else { return };
+    let (a, b) = replicas(&redis, ["m1", "m1"], "bftq").await;
+    let id = a.start(budget(1.0), Some(3)).await.unwrap().episode_id;
+    let first = a.act(id, &[0.0], None, halve).await.unwrap();
+    // A retry of step 0 sent to the other replica: the same decision, no spending.
+    let retried = b.act(id, &[0.0], Some(0), halve).await.unwrap();
+    assert!(retried.retry);
+    assert_eq!(retried.decision, first.decision);
+    for step in 1..6 {
+        let s = if step % 2 == 0 { &a } else { &b };
+        let acted = s.act(id, &[0.0], Some(step), halve).await.unwrap();
+        assert_eq!(acted.step, step);
+    }
+    assert_eq!(b.get(id).await.unwrap().step, 6);
+    // A replica serving another model refuses the episode, naming both.
+    let (_, other) = replicas(&redis, ["m1", "m2"], "bftq").await;
+    let e = other.act(id, &[0.0], None, halve).await.unwrap_err();
+    assert_eq!(
+        e,
+        StoreError::ModelMismatch {
+            episode: "m1".into(),
+            served: "m2".into()
+        }
+    );
+    // Another prefix is another service: it knows nothing of the episode.
+    let (elsewhere, _) = replicas(&redis, ["m1", "m1"], "other").await;
+    assert_eq!(elsewhere.get(id).await.unwrap_err(), StoreError::UnknownEpisode(id));
+    let keys = redis.cli(&["--scan", "--pattern", "bftq:*"]);
+    let mut keys: Vec<&str> = keys.lines().collect();
+    keys.sort_unstable();
+    assert_eq!(keys, vec![format!("bftq:ep:{id}").as_str(), "bftq:live"]);
+}
+
+#[tokio::test]
+async fn redis_expires_episodes_and_every_use_refreshes_the_ttl() {
+    let Some(redis) = Redis::start() else { return };
+    let spec = StoreSpec::Redis {
+        url: redis.url(),
+        prefix: "ttl".into(),
+    };
+    let cfg = StoreConfig {
+        ttl: Duration::from_secs(100),
+        ..config(10)
+    };
+    let s = Episodes::open(&spec, cfg, "m1", Arc::new(SystemClock)).await.unwrap();
+    let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    let key = format!("ttl:ep:{id}");
+    let pttl = || redis.cli(&["PTTL", &key]).parse::<i64>().unwrap();
+    assert!((90_000..=100_000).contains(&pttl()), "{}", pttl());
+    redis.cli(&["PEXPIRE", &key, "50000"]);
+    s.get(id).await.unwrap();
+    assert!(pttl() <= 50_000, "reading is not a use");
+    s.act(id, &[0.0], None, halve).await.unwrap();
+    assert!(pttl() > 90_000, "an act is a use");
+    redis.cli(&["PEXPIRE", &key, "50000"]);
+    s.act(id, &[0.0], Some(0), halve).await.unwrap();
+    assert!(pttl() > 90_000, "a retry is a use");
+    s.end(id).await.unwrap();
+    assert!(pttl() > 90_000, "an ended episode is kept until its TTL");
+    // Expired by Redis: gone, and no longer counted.
+    let other = s.start(budget(1.0), None).await.unwrap().episode_id;
+    redis.cli(&["PEXPIRE", &format!("ttl:ep:{other}"), "1"]);
+    redis.cli(&["ZADD", "ttl:live", "1", &other.to_string()]);
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    assert_eq!(s.get(other).await.unwrap_err(), StoreError::UnknownEpisode(other));
+    assert_eq!(s.live().await.unwrap(), 0);
+}
+
+#[tokio::test]
+async fn redis_away_is_unavailable_and_its_return_is_noticed() {
+    let Some(mut redis) = Redis::start() else { return };
+    let spec = StoreSpec::Redis {
+        url: redis.url(),
+        prefix: "away".into(),
+    };
+    let s = Episodes::open(&spec, config(10), "m1", Arc::new(SystemClock))
+        .await
+        .unwrap();
+    s.ready().await.unwrap();
+    redis.stop();
+    assert!(matches!(s.ready().await, Err(StoreError::Unavailable(_))));
+    assert!(matches!(
+        s.start(budget(1.0), None).await,
+        Err(StoreError::Unavailable(_))
+    ));
+    redis.restart();
+    // The connection is re-made by itself: no new store.
+    let mut back = false;
+    for _ in 0..100 {
+        if s.ready().await.is_ok() {
+            back = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(back, "the store did not reconnect");
+    let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    s.act(id, &[0.0], None, halve).await.unwrap();
+    // Redis unreachable at start: a clear error.
+    let port = redis.port;
+    drop(redis);
+    let spec = StoreSpec::Redis {
+        url: format!("redis://127.0.0.1:{port}"),
+        prefix: "away".into(),
+    };
+    let e = Episodes::open(&spec, config(10), "m1", Arc::new(SystemClock))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(&e, StoreError::Unavailable(why) if why.contains(&port.to_string())),
+        "{e}"
+    );
+}
