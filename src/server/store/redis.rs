@@ -17,6 +17,7 @@
 //! replica that dies leaves nothing behind. Time in the scripts is Redis's
 //! (`TIME`), so replicas' clocks need not agree.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -36,6 +37,12 @@ const MAX_RACES: usize = 64;
 /// Acts on one episode within a replica wait for each other on one of
 /// these locks (by the id's bits), so that they do not race in Redis.
 const LOCK_STRIPES: usize = 1024;
+/// Records this replica last wrote or read, at most: an act on an episode
+/// whose record is here takes one round trip (the compare-and-set), else
+/// two (a read first). A record here may be stale (another replica moved
+/// the episode on): the compare-and-set finds out and returns the current
+/// one, so it is never trusted beyond a hint.
+const CACHED: usize = 1 << 16;
 
 /// Creates an episode: `KEYS` episode, live set; `ARGV` record, ttl ms,
 /// max live, id. Returns 1, 0 (the cap is reached) or -1 (the id exists).
@@ -68,15 +75,19 @@ redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARG
 return {1, false}
 ";
 
-/// A use that changes nothing (a retry): the TTL refreshed. `KEYS`
-/// episode, live set; `ARGV` ttl ms, id. Returns 1, or 0 when gone.
+/// A use that changes nothing (a retry of the last step): the TTL
+/// refreshed, if the episode is still at the step the retry was decided
+/// for. `KEYS` episode, live set; `ARGV` ttl ms, id, the episode's next
+/// step. Returns as [`ACT`] does.
 const TOUCH: &str = r"
-if redis.call('PEXPIRE', KEYS[1], ARGV[1]) == 0 then return 0 end
-if redis.call('HGET', KEYS[1], 'x') == '0' then
-  local t = redis.call('TIME')
-  redis.call('ZADD', KEYS[2], 'XX', t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
-end
-return 1
+local cur = redis.call('HMGET', KEYS[1], 's', 'x')
+if not cur[1] then return {0, false} end
+if cur[2] == '1' then return {2, false} end
+if cur[1] ~= ARGV[3] then return {3, redis.call('HGET', KEYS[1], 'e')} end
+redis.call('PEXPIRE', KEYS[1], ARGV[1])
+local t = redis.call('TIME')
+redis.call('ZADD', KEYS[2], 'XX', t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
+return {1, false}
 ";
 
 /// Ends an episode: `KEYS` episode, live set; `ARGV` ttl ms, id. Returns
@@ -188,8 +199,9 @@ pub struct RedisStore {
     config: StoreConfig,
     model_version: Arc<str>,
     entropy: Entropy,
-    /// Held by an act for its read, decision and compare-and-set.
-    stripes: Box<[tokio::sync::Mutex<()>]>,
+    /// Held by an act for its read, decision and compare-and-set; each
+    /// stripe also keeps the records of its episodes ([`CACHED`]).
+    stripes: Box<[tokio::sync::Mutex<HashMap<EpisodeId, Record>>]>,
     create: redis::Script,
     act: redis::Script,
     touch: redis::Script,
@@ -232,7 +244,9 @@ impl RedisStore {
             config,
             model_version: model_version.into(),
             entropy: Entropy::from_os(),
-            stripes: (0..LOCK_STRIPES).map(|_| tokio::sync::Mutex::new(())).collect(),
+            stripes: (0..LOCK_STRIPES)
+                .map(|_| tokio::sync::Mutex::new(HashMap::new()))
+                .collect(),
             create: redis::Script::new(CREATE),
             act: redis::Script::new(ACT),
             touch: redis::Script::new(TOUCH),
@@ -359,6 +373,14 @@ impl RedisStore {
         Ok((decode(&blob)?, ended.as_deref() == Some("1")))
     }
 
+    /// The record of an episode that has not ended.
+    async fn read_live(&self, id: EpisodeId) -> Result<Record, StoreError> {
+        match self.read(id).await? {
+            (_, true) => Err(StoreError::EpisodeEnded(id)),
+            (record, false) => Ok(record),
+        }
+    }
+
     /// The episode `id` (reading it does not count as using it).
     pub async fn get(&self, id: EpisodeId) -> Result<EpisodeView, StoreError> {
         let (record, ended) = self.read(id).await?;
@@ -372,11 +394,38 @@ impl RedisStore {
     where
         F: Fn(&Stepper) -> Result<Decision, PolicyError>,
     {
-        let _queued = self.stripes[id.shard(LOCK_STRIPES)].lock().await;
-        let (mut record, ended) = self.read(id).await?;
-        if ended {
-            return Err(StoreError::EpisodeEnded(id));
+        let mut cached = self.stripes[id.shard(LOCK_STRIPES)].lock().await;
+        let result = self.act_on(id, state, step, &decide, cached.remove(&id)).await;
+        if let Ok((_, record)) = &result {
+            if cached.len() >= CACHED / LOCK_STRIPES {
+                cached.clear();
+            }
+            cached.insert(id, record.clone());
         }
+        result.map(|(acted, _)| acted)
+    }
+
+    /// An act from `known` (a record of the episode this replica saw, maybe
+    /// stale) or, without one, from the record read now; the act and the
+    /// record as it left it.
+    async fn act_on<F>(
+        &self,
+        id: EpisodeId,
+        state: &[f64],
+        step: Option<u64>,
+        decide: &F,
+        known: Option<Record>,
+    ) -> Result<(Acted, Record), StoreError>
+    where
+        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
+    {
+        // A conflict found on a record from the cache is checked on the
+        // record read now: the cache may be behind.
+        let fresh = known.is_none();
+        let mut record = match known {
+            Some(record) => record,
+            None => self.read_live(id).await?,
+        };
         let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
         for _ in 0..MAX_RACES {
             if *record.model_version != *self.model_version {
@@ -387,55 +436,40 @@ impl RedisStore {
             }
             let stepper = record.stepper();
             let last = record.last();
-            match plan(
-                &stepper,
-                last.as_ref().map(|(before, played)| (before, *played)),
-                step,
-                state,
-            )? {
+            let mut invocation;
+            let planned = match plan(&stepper, last.as_ref().map(|(b, p)| (b, *p)), step, state) {
+                Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
+                planned => planned?,
+            };
+            let (acted, next) = match planned {
                 Plan::Retry(before) => {
-                    let decision = decide(&before)?;
-                    let touched: i64 = self
-                        .call("touch", async |c| {
-                            self.touch
-                                .key(&key)
-                                .key(&live)
-                                .arg(ttl)
-                                .arg(id.to_string())
-                                .invoke_async(c)
-                                .await
-                        })
-                        .await?;
-                    if touched == 0 {
-                        return Err(StoreError::UnknownEpisode(id));
-                    }
-                    return Ok(Acted::retried(before, decision));
+                    let acted = Acted::retried(before, decide(&before)?);
+                    invocation = self.touch.prepare_invoke();
+                    invocation
+                        .key(&key)
+                        .key(&live)
+                        .arg(ttl)
+                        .arg(id.to_string())
+                        .arg(stepper.step());
+                    (acted, None)
                 }
                 Plan::Advance => {
                     let decision = decide(&stepper)?;
                     let next = record.advanced(&stepper, &decision, state, now_ms());
                     let blob = postcard::to_stdvec(&next).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-                    let (code, current): (i64, Option<Vec<u8>>) = self
-                        .call("act", async |c| {
-                            self.act
-                                .key(&key)
-                                .key(&live)
-                                .arg(stepper.step())
-                                .arg(&blob)
-                                .arg(next.step)
-                                .arg(ttl)
-                                .arg(id.to_string())
-                                .invoke_async(c)
-                                .await
-                        })
-                        .await?;
-                    match (code, current) {
-                        (1, _) => return Ok(Acted::advanced(stepper, decision)),
-                        (2, _) => return Err(StoreError::EpisodeEnded(id)),
-                        (3, Some(current)) => record = decode(&current)?,
-                        _ => return Err(StoreError::UnknownEpisode(id)),
-                    }
+                    invocation = self.act.prepare_invoke();
+                    invocation.key(&key).key(&live).arg(stepper.step()).arg(blob);
+                    invocation.arg(next.step).arg(ttl).arg(id.to_string());
+                    (Acted::advanced(stepper, decision), Some(next))
                 }
+            };
+            let (code, current): (i64, Option<Vec<u8>>) =
+                self.call("act", async |c| invocation.invoke_async(c).await).await?;
+            match (code, current) {
+                (1, _) => return Ok((acted, next.unwrap_or(record))),
+                (2, _) => return Err(StoreError::EpisodeEnded(id)),
+                (3, Some(current)) => record = decode(&current)?,
+                _ => return Err(StoreError::UnknownEpisode(id)),
             }
         }
         Err(unavailable(format_args!(
@@ -445,6 +479,7 @@ impl RedisStore {
 
     /// Ends episode `id`.
     pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
+        self.stripes[id.shard(LOCK_STRIPES)].lock().await.remove(&id);
         let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
         let code: i64 = self
             .call("end", async |c| {
