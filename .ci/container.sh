@@ -403,6 +403,15 @@ step "docker/compose.yaml with podman-compose (image localhost/bftq:latest, port
 export BFTQ_PORT=127.0.0.1:$COMPOSE_PORT
 "$COMPOSE" -f docker/compose.yaml config >"$WORK/compose-config.yaml" 2>"$WORK/compose.err" ||
     { cat "$WORK/compose.err"; fail "podman-compose config"; }
+# The replicas profile (Redis, two replicas, HAProxy) is read, not run: its
+# images cannot be pulled here (.ci/replicas.sh runs its layout without them).
+"$COMPOSE" -f docker/compose.yaml --profile replicas config >"$WORK/compose-replicas.yaml" 2>"$WORK/compose.err" ||
+    { cat "$WORK/compose.err"; fail "podman-compose --profile replicas config"; }
+for service in redis bftq-1 bftq-2 lb; do
+    grep -q "^  $service:" "$WORK/compose-replicas.yaml" || fail "compose: no service $service in the replicas profile"
+done
+grep -q "BFTQ_STORE: redis://redis:6379" "$WORK/compose-replicas.yaml" || fail "compose: the replicas do not share Redis"
+echo "docker/compose.yaml --profile replicas: redis, bftq-1, bftq-2, lb"
 "$COMPOSE" -f docker/compose.yaml up -d >"$WORK/compose-up.log" 2>&1 ||
     { cat "$WORK/compose-up.log"; fail "podman-compose up -d"; }
 ready=
