@@ -173,6 +173,23 @@ async fn ended_and_unknown_episodes() {
     }
 }
 
+#[tokio::test]
+async fn ended_episodes_beyond_the_cap_are_forgotten() {
+    for (s, _redis) in stores(1, "m1").await {
+        let a = s.start(budget(1.0), None).await.unwrap().episode_id;
+        s.end(a).await.unwrap();
+        let b = s.start(budget(1.0), None).await.unwrap().episode_id;
+        s.end(b).await.unwrap();
+        assert!(s.get(a).await.unwrap().ended, "{}", s.kind());
+        assert_eq!(
+            s.get(b).await.unwrap_err(),
+            StoreError::UnknownEpisode(b),
+            "{}",
+            s.kind()
+        );
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn parallel_acts_on_one_episode_are_serialized() {
     for (s, _redis) in stores(10, "m1").await {
@@ -228,6 +245,38 @@ async fn replicas_share_episodes_and_refuse_another_models() {
         assert_eq!(acted.step, step);
     }
     assert_eq!(b.get(id).await.unwrap().step, 6);
+    // What one replica kept of the episode is behind once the other moved
+    // it on: a retry of a step the other has passed is a conflict, and an
+    // episode the other ended is ended.
+    let e = a.act(id, &[0.0], Some(4), halve).await.unwrap_err();
+    assert!(
+        matches!(
+            e,
+            StoreError::StepConflict {
+                expected: 6,
+                found: 4,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    b.act(id, &[0.0], Some(6), halve).await.unwrap();
+    assert_eq!(a.act(id, &[0.0], None, halve).await.unwrap().step, 7);
+    assert_eq!(a.live().await.unwrap(), 1);
+    b.act(id, &[0.0], Some(7), halve).await.unwrap();
+    assert_eq!(b.live().await.unwrap(), 1, "a retry keeps the episode counted once");
+    b.end(id).await.unwrap();
+    assert_eq!(
+        a.act(id, &[0.0], None, halve).await.unwrap_err(),
+        StoreError::EpisodeEnded(id)
+    );
+    assert_eq!(
+        a.act(id, &[0.0], Some(7), halve).await.unwrap_err(),
+        StoreError::EpisodeEnded(id)
+    );
+    assert_eq!(a.live().await.unwrap(), 0);
+    let id = a.start(budget(1.0), Some(4)).await.unwrap().episode_id;
+    a.act(id, &[0.0], None, halve).await.unwrap();
     // A replica serving another model refuses the episode, naming both.
     let (_, other) = replicas(&redis, ["m1", "m2"], "bftq").await;
     let e = other.act(id, &[0.0], None, halve).await.unwrap_err();
@@ -244,7 +293,10 @@ async fn replicas_share_episodes_and_refuse_another_models() {
     let keys = redis.cli(&["--scan", "--pattern", "bftq:*"]);
     let mut keys: Vec<&str> = keys.lines().collect();
     keys.sort_unstable();
-    assert_eq!(keys, vec![format!("bftq:ep:{id}").as_str(), "bftq:live"]);
+    let first = "bftq:ep:".to_string();
+    assert_eq!(keys.len(), 4, "{keys:?}");
+    assert!(keys.iter().filter(|k| k.starts_with(&first)).count() == 2, "{keys:?}");
+    assert!(keys.contains(&"bftq:live") && keys.contains(&"bftq:ended"), "{keys:?}");
 }
 
 #[tokio::test]

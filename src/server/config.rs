@@ -91,6 +91,9 @@ impl Default for Settings {
     }
 }
 
+/// The longest episode TTL (10 years): well within what Redis's PEXPIRE takes.
+const MAX_EPISODE_TTL: Duration = Duration::from_secs(10 * 365 * 86_400);
+
 /// A tenth of the TTL, within [1 s, 30 s]: expired episodes linger at most
 /// that long past their TTL (and a full store sweeps on its own).
 fn sweep_every(ttl: Duration) -> Duration {
@@ -108,10 +111,16 @@ impl Settings {
             ("body limit", self.body_limit == 0),
             ("concurrency", self.concurrency == 0),
         ];
-        match positive.iter().find(|(_, zero)| *zero) {
-            Some((name, _)) => Err(ServerError::Config(format!("the {name} must be greater than 0"))),
-            None => Ok(()),
+        if let Some((name, _)) = positive.iter().find(|(_, zero)| *zero) {
+            return Err(ServerError::Config(format!("the {name} must be greater than 0")));
         }
+        if self.episode_ttl > MAX_EPISODE_TTL {
+            return Err(ServerError::Config(format!(
+                "the episode TTL must be at most {} s (10 years)",
+                MAX_EPISODE_TTL.as_secs()
+            )));
+        }
+        Ok(())
     }
 }
 

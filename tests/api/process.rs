@@ -7,7 +7,15 @@ use std::time::{Duration, Instant};
 
 fn bftq() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_bftq"));
-    for var in ["BFTQ_MODEL", "BFTQ_ADDR", "BFTQ_MODE", "BFTQ_WORKERS", "BFTQ_LOG"] {
+    for var in [
+        "BFTQ_MODEL",
+        "BFTQ_ADDR",
+        "BFTQ_MODE",
+        "BFTQ_WORKERS",
+        "BFTQ_LOG",
+        "BFTQ_STORE",
+        "BFTQ_STORE_PREFIX",
+    ] {
         c.env_remove(var);
     }
     c
@@ -113,4 +121,38 @@ fn a_bad_model_or_address_exits_with_one_line() {
         "0",
     ];
     fails_with_one_line(&no_room, "max episodes");
+    // A store that is not one, and a Redis that does not answer.
+    let no_store = [
+        "serve",
+        "--model",
+        &good,
+        "--addr",
+        "127.0.0.1:0",
+        "--store",
+        "postgres://x",
+    ];
+    fails_with_one_line(&no_store, "expected memory or redis://");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("redis://127.0.0.1:{port}");
+    let no_redis = ["serve", "--model", &good, "--addr", "127.0.0.1:0", "--store", &url];
+    fails_with_one_line(
+        &no_redis,
+        &format!("cannot open the episode store: the episode store is unavailable: {url}"),
+    );
+    let bad_prefix = [
+        "serve",
+        "--model",
+        &good,
+        "--addr",
+        "127.0.0.1:0",
+        "--store",
+        &url,
+        "--store-prefix",
+        "a:b",
+    ];
+    fails_with_one_line(&bad_prefix, "--store-prefix");
 }

@@ -17,8 +17,9 @@ pub enum StoreError {
     /// The episode runs on a model this server does not serve.
     #[error("episode runs on model {episode}, this server serves {served}")]
     ModelMismatch { episode: String, served: String },
-    /// The store cannot be reached (Redis down, a timeout): nothing changed
-    /// that the store did not acknowledge.
+    /// The store cannot be reached (Redis down, a timeout). A write sent
+    /// before a timeout may still have been applied: a client that resends
+    /// an act with its `step` gets the same decision either way.
     #[error("the episode store is unavailable: {0}")]
     Unavailable(String),
     /// The store holds something this build cannot read.

@@ -9,8 +9,9 @@
 //!   on different episodes never wait for each other;
 //! - never two at once, except that the sweeper, holding a shard, *tries* an
 //!   episode's lock and skips it if busy (a busy episode is in use, not idle),
-//!   so there is no lock order to get wrong. No lock is held across `.await`:
-//!   nothing here is async.
+//!   so there is no lock order to get wrong. No lock of the memory store is
+//!   held across `.await`: nothing of it is async (the Redis store's own
+//!   locks are tokio's, see [`redis`]).
 //!
 //! Lifetimes: an episode expires when unused (created, acted on, retried or
 //! ended) for longer than the TTL: the sweeper removes it, and any access

@@ -7,6 +7,7 @@
 //! |---|---|---|
 //! | `P:ep:{id}` | hash | `e`: the episode (postcard [`Record`]), `s`: its next step, `x`: `1` once ended |
 //! | `P:live` | sorted set | the live episodes' ids, scored by when they expire (ms) |
+//! | `P:ended` | sorted set | the ended episodes kept (at most `--max-episodes`), scored likewise |
 //!
 //! Every write is one Lua script, atomic in Redis: creating checks the
 //! live-episode cap; an act is a compare-and-set on the step (the record is
@@ -64,13 +65,13 @@ return 1
 /// act moved the episode on first: its record), each with a second element
 /// (nil but for 3).
 const ACT: &str = r"
+local t = redis.call('TIME')
 local cur = redis.call('HMGET', KEYS[1], 's', 'x')
 if not cur[1] then return {0, false} end
 if cur[2] == '1' then return {2, false} end
 if cur[1] ~= ARGV[1] then return {3, redis.call('HGET', KEYS[1], 'e')} end
 redis.call('HSET', KEYS[1], 'e', ARGV[2], 's', ARGV[3])
 redis.call('PEXPIRE', KEYS[1], ARGV[4])
-local t = redis.call('TIME')
 redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[4]), ARGV[5])
 return {1, false}
 ";
@@ -80,25 +81,35 @@ return {1, false}
 /// for. `KEYS` episode, live set; `ARGV` ttl ms, id, the episode's next
 /// step. Returns as [`ACT`] does.
 const TOUCH: &str = r"
+local t = redis.call('TIME')
 local cur = redis.call('HMGET', KEYS[1], 's', 'x')
 if not cur[1] then return {0, false} end
 if cur[2] == '1' then return {2, false} end
 if cur[1] ~= ARGV[3] then return {3, redis.call('HGET', KEYS[1], 'e')} end
 redis.call('PEXPIRE', KEYS[1], ARGV[1])
-local t = redis.call('TIME')
-redis.call('ZADD', KEYS[2], 'XX', t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
+redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
 return {1, false}
 ";
 
-/// Ends an episode: `KEYS` episode, live set; `ARGV` ttl ms, id. Returns
-/// 1, 0 (gone) or 2 (already ended).
+/// Ends an episode: `KEYS` episode, live set, ended set; `ARGV` ttl ms,
+/// id, max ended. Returns 1, 0 (gone) or 2 (already ended). As in memory,
+/// at most `max ended` ended episodes are kept (until their TTL, answering
+/// 409); past it an ended episode is forgotten at once (404).
 const END: &str = r"
+local t = redis.call('TIME')
+local now = t[1] * 1000 + math.floor(t[2] / 1000)
 local x = redis.call('HGET', KEYS[1], 'x')
 if not x then return 0 end
 if x == '1' then return 2 end
+redis.call('ZREM', KEYS[2], ARGV[2])
+redis.call('ZREMRANGEBYSCORE', KEYS[3], '-inf', now)
+if redis.call('ZCARD', KEYS[3]) >= tonumber(ARGV[3]) then
+  redis.call('DEL', KEYS[1])
+  return 1
+end
 redis.call('HSET', KEYS[1], 'x', '1')
 redis.call('PEXPIRE', KEYS[1], ARGV[1])
-redis.call('ZREM', KEYS[2], ARGV[2])
+redis.call('ZADD', KEYS[3], now + tonumber(ARGV[1]), ARGV[2])
 return 1
 ";
 
@@ -109,9 +120,15 @@ redis.call('ZREMRANGEBYSCORE', KEYS[1], '-inf', t[1] * 1000 + math.floor(t[2] / 
 return redis.call('ZCARD', KEYS[1])
 ";
 
+/// The layout of [`Record`]: a build reads only its own (replicas of
+/// different builds on one prefix must agree on it).
+const RECORD_VERSION: u8 = 1;
+
 /// What is kept of an episode (postcard; floats keep their bits).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Record {
+    /// [`RECORD_VERSION`].
+    version: u8,
     model_version: String,
     seed: u64,
     step: u64,
@@ -268,6 +285,10 @@ impl RedisStore {
         format!("{}:live", self.prefix)
     }
 
+    fn ended_key(&self) -> String {
+        format!("{}:ended", self.prefix)
+    }
+
     fn ttl_ms(&self) -> u64 {
         u64::try_from(self.config.ttl.as_millis()).unwrap_or(u64::MAX).max(1)
     }
@@ -325,6 +346,7 @@ impl RedisStore {
         let seed = seed.unwrap_or_else(|| rng.next_u64());
         let now = now_ms();
         let record = Record {
+            version: RECORD_VERSION,
             model_version: self.model_version.to_string(),
             seed,
             step: 0,
@@ -421,7 +443,7 @@ impl RedisStore {
     {
         // A conflict found on a record from the cache is checked on the
         // record read now: the cache may be behind.
-        let fresh = known.is_none();
+        let mut fresh = known.is_none();
         let mut record = match known {
             Some(record) => record,
             None => self.read_live(id).await?,
@@ -438,12 +460,20 @@ impl RedisStore {
             let last = record.last();
             let mut invocation;
             let planned = match plan(&stepper, last.as_ref().map(|(b, p)| (b, *p)), step, state) {
-                Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
+                Err(StoreError::StepConflict { .. }) if !fresh => {
+                    return Box::pin(self.act_on(id, state, step, decide, None)).await;
+                }
                 planned => planned?,
             };
             let (acted, next) = match planned {
+                // A decision that fails on a cached record is asked again
+                // on the record read now (the cache may be behind).
                 Plan::Retry(before) => {
-                    let acted = Acted::retried(before, decide(&before)?);
+                    let decision = match decide(&before) {
+                        Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
+                        d => d?,
+                    };
+                    let acted = Acted::retried(before, decision);
                     invocation = self.touch.prepare_invoke();
                     invocation
                         .key(&key)
@@ -454,7 +484,10 @@ impl RedisStore {
                     (acted, None)
                 }
                 Plan::Advance => {
-                    let decision = decide(&stepper)?;
+                    let decision = match decide(&stepper) {
+                        Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
+                        d => d?,
+                    };
                     let next = record.advanced(&stepper, &decision, state, now_ms());
                     let blob = postcard::to_stdvec(&next).map_err(|e| StoreError::Corrupt(e.to_string()))?;
                     invocation = self.act.prepare_invoke();
@@ -463,13 +496,18 @@ impl RedisStore {
                     (Acted::advanced(stepper, decision), Some(next))
                 }
             };
+            let what = if next.is_some() { "act" } else { "touch" };
             let (code, current): (i64, Option<Vec<u8>>) =
-                self.call("act", async |c| invocation.invoke_async(c).await).await?;
+                self.call(what, async |c| invocation.invoke_async(c).await).await?;
             match (code, current) {
                 (1, _) => return Ok((acted, next.unwrap_or(record))),
                 (2, _) => return Err(StoreError::EpisodeEnded(id)),
-                (3, Some(current)) => record = decode(&current)?,
-                _ => return Err(StoreError::UnknownEpisode(id)),
+                (3, Some(current)) => {
+                    record = decode(&current)?;
+                    fresh = true;
+                }
+                (0, _) => return Err(StoreError::UnknownEpisode(id)),
+                (code, _) => return Err(StoreError::Corrupt(format!("the {what} script answered {code}"))),
             }
         }
         Err(unavailable(format_args!(
@@ -479,17 +517,19 @@ impl RedisStore {
 
     /// Ends episode `id`.
     pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
-        self.stripes[id.shard(LOCK_STRIPES)].lock().await.remove(&id);
-        let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
+        let (key, live, ended, ttl) = (self.key(id), self.live_key(), self.ended_key(), self.ttl_ms());
+        let max = self.config.max_episodes;
         let code: i64 = self
             .call("end", async |c| {
-                self.end
+                let mut invocation = self.end.prepare_invoke();
+                invocation
                     .key(&key)
                     .key(&live)
+                    .key(&ended)
                     .arg(ttl)
                     .arg(id.to_string())
-                    .invoke_async(c)
-                    .await
+                    .arg(max);
+                invocation.invoke_async(c).await
             })
             .await?;
         match code {
@@ -501,5 +541,14 @@ impl RedisStore {
 }
 
 fn decode(blob: &[u8]) -> Result<Record, StoreError> {
+    match blob.first() {
+        Some(&RECORD_VERSION) => {}
+        other => {
+            let found = other.map_or("none".to_string(), u8::to_string);
+            return Err(StoreError::Corrupt(format!(
+                "an episode record of layout {found} (this build reads {RECORD_VERSION}): written by another build?"
+            )));
+        }
+    }
     postcard::from_bytes(blob).map_err(|e| StoreError::Corrupt(format!("an episode record: {e}")))
 }
