@@ -9,7 +9,8 @@
 # Two `bftq serve --workers 1` on CPU 0, one with --store memory, one with
 # --store redis:// to a redis-server (Debian's, no persistence) on CPU 1
 # beside wrk (a 2-core machine has no third CPU: Redis and the load share
-# one). Each has 1024 episodes made beforehand, taken in turn by
+# one; Redis at nice REDIS_NICE, default -10, so that the load generator
+# does not starve it). Each has 1024 episodes made beforehand, taken in turn by
 # POST /v1/episodes/{id}/act with state [0, 0]; every round runs both, one
 # after the other, after a 2 s warm-up of each. The table gives the medians
 # over the rounds of req/s and of wrk's p50/p99, and the redis/memory ratio
@@ -24,6 +25,9 @@ cd "$ROOT"
 ROUNDS=${ROUNDS:-5}
 DURATION=${DURATION:-8}
 CONNS=${CONNS:-64}
+# Redis shares its CPU with wrk (a 2-core machine has no third): it runs
+# at a higher priority, as it would on a core of its own.
+REDIS_NICE=${REDIS_NICE:--10}
 OUT=$ROOT/target/bench-serve/store
 mkdir -p "$OUT"
 fail() {
@@ -43,7 +47,7 @@ trap cleanup EXIT
 port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
 
 rp=$(port)
-taskset -c 1 redis-server --port "$rp" --bind 127.0.0.1 --save '' --appendonly no >"$OUT/redis.log" 2>&1 &
+nice -n "$REDIS_NICE" taskset -c 1 redis-server --port "$rp" --bind 127.0.0.1 --save '' --appendonly no >"$OUT/redis.log" 2>&1 &
 pids+=($!)
 for _ in $(seq 1 100); do redis-cli -p "$rp" ping >/dev/null 2>&1 && break; sleep 0.1; done
 
