@@ -135,6 +135,25 @@ async fn a_retry_decides_the_same_step_again_and_changes_nothing() {
 }
 
 #[tokio::test]
+async fn gaps_and_stale_steps_conflict() {
+    for (s, _redis) in stores(10, "m1").await {
+        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+        for _ in 0..3 {
+            s.act(id, &[0.0], None, halve).await.unwrap();
+        }
+        for bad in [0, 1, 4, 9, u64::MAX] {
+            let e = s.act(id, &[0.0], Some(bad), halve).await.unwrap_err();
+            assert!(
+                matches!(e, StoreError::StepConflict { expected: 3, found, .. } if found == bad),
+                "{} {e:?}",
+                s.kind()
+            );
+        }
+        assert_eq!(s.get(id).await.unwrap().step, 3);
+    }
+}
+
+#[tokio::test]
 async fn a_failed_decision_changes_nothing() {
     for (s, _redis) in stores(10, "m1").await {
         let id = s.start(budget(1.0), None).await.unwrap().episode_id;

@@ -15,42 +15,50 @@ use serde_json::{Value, json};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
+/// A small BFTQ model of the paper's 5x5 world from a batch of `seed`.
+fn small_model(seed: u64) -> Model {
+    let batch = generate(&World::paper_5x5(), 3000, seed);
+    let params = TrainParams {
+        regressor: ForestParams {
+            trees: 5,
+            ..Default::default()
+        },
+        iterations: 8,
+        action_names: Some(vec!["move_right".into(), "move_bottom".into(), "dont_move".into()]),
+        ..Default::default()
+    };
+    Model::train(&batch, params, &mut ()).unwrap()
+}
+
 /// A small BFTQ model of the paper's 5x5 world, trained once per test binary.
 pub fn model() -> &'static Model {
     static MODEL: OnceLock<Model> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let world = World::paper_5x5();
-        let batch = generate(&world, 3000, 1);
-        let params = TrainParams {
-            regressor: ForestParams {
-                trees: 5,
-                ..Default::default()
-            },
-            iterations: 8,
-            action_names: Some(vec!["move_right".into(), "move_bottom".into(), "dont_move".into()]),
-            ..Default::default()
-        };
-        Model::train(&batch, params, &mut ()).unwrap()
-    })
+    MODEL.get_or_init(|| small_model(1))
 }
 
 /// Another small model of the same world (another batch seed): a second
 /// fingerprint.
 pub fn other_model() -> &'static Model {
     static MODEL: OnceLock<Model> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let batch = generate(&World::paper_5x5(), 3000, 2);
-        let params = TrainParams {
-            regressor: ForestParams {
-                trees: 5,
-                ..Default::default()
-            },
-            iterations: 8,
-            action_names: Some(vec!["move_right".into(), "move_bottom".into(), "dont_move".into()]),
-            ..Default::default()
-        };
-        Model::train(&batch, params, &mut ()).unwrap()
-    })
+    MODEL.get_or_init(|| small_model(2))
+}
+
+/// Spawns `bftq serve` (`command`, its stdout piped) and reads its first
+/// line, `listening on http://ADDR (model FP, mode M)`: the process, ADDR
+/// and the line.
+pub fn spawn_serve(command: &mut std::process::Command) -> (std::process::Child, String, String) {
+    use std::io::BufRead;
+    let mut child = command.stdout(std::process::Stdio::piped()).spawn().unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line
+        .strip_prefix("listening on http://")
+        .and_then(|rest| rest.split_whitespace().next())
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    (child, addr, line)
 }
 
 /// Settings for tests: the defaults of `bftq serve`.

@@ -1,7 +1,6 @@
 //! `bftq serve` as a real process: start, answer, stop on SIGTERM; bad
 //! settings exit at once with one line.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -46,23 +45,13 @@ fn saved_model() -> (tempfile::TempDir, String) {
 #[tokio::test]
 async fn serve_answers_and_stops_cleanly_on_sigterm() {
     let (_dir, path) = saved_model();
-    let mut child = bftq()
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
-        .env("BFTQ_MODEL", &path)
-        .env("BFTQ_EPISODE_TTL", "60")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line
-        .strip_prefix("listening on http://")
-        .and_then(|rest| rest.split_whitespace().next())
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
+    let (mut child, addr, line) = crate::helpers::spawn_serve(
+        bftq()
+            .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1"])
+            .env("BFTQ_MODEL", &path)
+            .env("BFTQ_EPISODE_TTL", "60")
+            .stderr(Stdio::null()),
+    );
     let fingerprint = crate::helpers::model().fingerprint().unwrap();
     assert!(line.contains(&format!("model {fingerprint}")), "{line}");
 

@@ -4,7 +4,6 @@
 //! going away is a 503 until it is back; a replica with another model
 //! refuses the episode.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
 use bftq::policy::{Mode, Stepper};
@@ -37,31 +36,18 @@ impl Replica {
         for var in ["BFTQ_MODEL", "BFTQ_ADDR", "BFTQ_STORE", "BFTQ_STORE_PREFIX", "BFTQ_LOG"] {
             cmd.env_remove(var);
         }
-        let mut child = cmd
-            .args([
-                "serve",
-                "--addr",
-                "127.0.0.1:0",
-                "--workers",
-                "1",
-                "--model",
-                model,
-                "--store",
-                store,
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line
-            .strip_prefix("listening on http://")
-            .and_then(|rest| rest.split_whitespace().next())
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-            .to_string();
+        let serve = [
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--workers",
+            "1",
+            "--model",
+            model,
+            "--store",
+            store,
+        ];
+        let (child, addr, _) = crate::helpers::spawn_serve(cmd.args(serve).stderr(Stdio::null()));
         Replica {
             child,
             base: format!("http://{addr}"),
