@@ -59,6 +59,19 @@ async fn an_episode_keeps_the_floor_its_first_step_picked() {
             assert_eq!(answer.status, StatusCode::OK, "{}", answer.body);
             let want = stepper.decide(policy, &state, Mode::Fitted).unwrap();
             assert_eq!(want.floor, Some(first_floor));
+            // The stepper's rule, spelled out: step k draws from stream k of
+            // the seed, the first step picks the variant, later ones follow it.
+            let variant = (step > 0).then_some(first_floor.variant);
+            let by_hand = policy
+                .decide(
+                    &state,
+                    stepper.budget(),
+                    variant,
+                    Mode::Fitted,
+                    &mut Rng::stream(seed, step as u64),
+                )
+                .unwrap();
+            assert_eq!(by_hand, want);
             for (key, value) in fields(&want).as_object().unwrap() {
                 assert_eq!(
                     &answer.body[key], value,
