@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use bftq::policy::{Decision, Floor, PolicyError, Stepper, VariantId};
-use bftq::server::{Budget, EpisodeId, Episodes, StoreConfig, StoreError, StoreSpec, SystemClock};
+use bftq::server::{Budget, EpisodeId, Episodes, ModelKey, StoreConfig, StoreError, StoreSpec, SystemClock};
 use redis_server::Redis;
 
 fn config(max_episodes: usize) -> StoreConfig {
@@ -23,7 +23,7 @@ fn config(max_episodes: usize) -> StoreConfig {
 }
 
 /// A decision passing on 90% of the budget; its action is the step mod 3.
-fn halve(stepper: &Stepper) -> Result<Decision, PolicyError> {
+fn halve(_model: &str, stepper: &Stepper) -> Result<Decision, StoreError> {
     let budget = stepper.budget();
     Ok(Decision {
         action: (stepper.step() % 3) as usize,
@@ -42,14 +42,14 @@ fn halve(stepper: &Stepper) -> Result<Decision, PolicyError> {
 }
 
 /// `halve` on a model with floors, whose first step picks variant 2.
-fn halve_floored(stepper: &Stepper) -> Result<Decision, PolicyError> {
+fn halve_floored(model: &str, stepper: &Stepper) -> Result<Decision, StoreError> {
     let variant = stepper.variant().unwrap_or(VariantId::new(2));
     Ok(Decision {
         floor: Some(Floor {
             variant,
             price: variant.index() as f64,
         }),
-        ..halve(stepper)?
+        ..halve(model, stepper)?
     })
 }
 
@@ -57,17 +57,22 @@ fn budget(b: f64) -> Budget {
     Budget::new(b).unwrap()
 }
 
+/// The model `m1` of the suite's episodes.
+fn m1() -> ModelKey {
+    ModelKey::new("m1")
+}
+
 /// The stores of the suite: memory, and Redis when redis-server is here.
-async fn stores(max_episodes: usize, model: &str) -> Vec<(Episodes, Option<Redis>)> {
+async fn stores(max_episodes: usize) -> Vec<(Episodes, Option<Redis>)> {
     let mut out = Vec::new();
-    let memory = Episodes::open(&StoreSpec::Memory, config(max_episodes), model, Arc::new(SystemClock));
+    let memory = Episodes::open(&StoreSpec::Memory, config(max_episodes), Arc::new(SystemClock));
     out.push((memory.await.unwrap(), None));
     if let Some(redis) = Redis::start() {
         let spec = StoreSpec::Redis {
             url: redis.url(),
             prefix: "suite".into(),
         };
-        let store = Episodes::open(&spec, config(max_episodes), model, Arc::new(SystemClock));
+        let store = Episodes::open(&spec, config(max_episodes), Arc::new(SystemClock));
         out.push((store.await.unwrap(), Some(redis)));
     }
     out
@@ -75,8 +80,8 @@ async fn stores(max_episodes: usize, model: &str) -> Vec<(Episodes, Option<Redis
 
 #[tokio::test]
 async fn acts_advance_the_step_and_the_budget_chain() {
-    for (s, _redis) in stores(10, "m1").await {
-        let e = s.start(budget(1.0), Some(7)).await.unwrap();
+    for (s, _redis) in stores(10).await {
+        let e = s.start(budget(1.0), Some(7), &m1()).await.unwrap();
         assert_eq!((e.step, e.seed, e.budget, e.ended), (0, 7, 1.0, false), "{}", s.kind());
         assert_eq!(&*e.model_version, "m1");
         let a = s.act(e.episode_id, &[0.0], None, halve).await.unwrap();
@@ -91,14 +96,14 @@ async fn acts_advance_the_step_and_the_budget_chain() {
 
 #[tokio::test]
 async fn a_retry_decides_the_same_step_again_and_changes_nothing() {
-    for (s, _redis) in stores(10, "m1").await {
-        let id = s.start(budget(1.0), Some(5)).await.unwrap().episode_id;
+    for (s, _redis) in stores(10).await {
+        let id = s.start(budget(1.0), Some(5), &m1()).await.unwrap().episode_id;
         let first = s.act(id, &[1.0, 2.0], Some(0), halve_floored).await.unwrap();
         let retried = s
-            .act(id, &[1.0, 2.0], Some(0), |st: &Stepper| {
+            .act(id, &[1.0, 2.0], Some(0), |m: &str, st: &Stepper| {
                 // Step 0 is decided without a floor, as it was.
                 assert_eq!((st.step(), st.budget(), st.variant()), (0, 1.0, None));
-                halve_floored(st)
+                halve_floored(m, st)
             })
             .await
             .unwrap();
@@ -107,9 +112,9 @@ async fn a_retry_decides_the_same_step_again_and_changes_nothing() {
         s.act(id, &[1.0, 2.0], Some(1), halve_floored).await.unwrap();
         let before = s.get(id).await.unwrap();
         let again = s
-            .act(id, &[1.0, 2.0], Some(1), |st: &Stepper| {
+            .act(id, &[1.0, 2.0], Some(1), |m: &str, st: &Stepper| {
                 assert_eq!((st.step(), st.variant(), st.seed()), (1, Some(VariantId::new(2)), 5));
-                halve_floored(st)
+                halve_floored(m, st)
             })
             .await
             .unwrap();
@@ -136,8 +141,8 @@ async fn a_retry_decides_the_same_step_again_and_changes_nothing() {
 
 #[tokio::test]
 async fn gaps_and_stale_steps_conflict() {
-    for (s, _redis) in stores(10, "m1").await {
-        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    for (s, _redis) in stores(10).await {
+        let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
         for _ in 0..3 {
             s.act(id, &[0.0], None, halve).await.unwrap();
         }
@@ -155,10 +160,10 @@ async fn gaps_and_stale_steps_conflict() {
 
 #[tokio::test]
 async fn a_failed_decision_changes_nothing() {
-    for (s, _redis) in stores(10, "m1").await {
-        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    for (s, _redis) in stores(10).await {
+        let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
         let e = s
-            .act(id, &[0.0], None, |_: &Stepper| Err(PolicyError::Budget(-1.0)))
+            .act(id, &[0.0], None, |_: &str, _: &Stepper| Err(PolicyError::Budget(-1.0).into()))
             .await;
         assert_eq!(e.unwrap_err(), StoreError::Policy(PolicyError::Budget(-1.0)));
         assert_eq!(s.get(id).await.unwrap().step, 0);
@@ -167,11 +172,11 @@ async fn a_failed_decision_changes_nothing() {
 
 #[tokio::test]
 async fn ended_and_unknown_episodes() {
-    for (s, _redis) in stores(2, "m1").await {
-        let a = s.start(budget(1.0), None).await.unwrap().episode_id;
-        s.start(budget(1.0), None).await.unwrap();
+    for (s, _redis) in stores(2).await {
+        let a = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
+        s.start(budget(1.0), None, &m1()).await.unwrap();
         assert_eq!(s.live().await.unwrap(), 2, "{}", s.kind());
-        let full = s.start(budget(1.0), None).await.unwrap_err();
+        let full = s.start(budget(1.0), None, &m1()).await.unwrap_err();
         assert_eq!(full, StoreError::TooManyEpisodes(2));
         s.end(a).await.unwrap();
         assert!(s.get(a).await.unwrap().ended);
@@ -181,7 +186,7 @@ async fn ended_and_unknown_episodes() {
         );
         assert_eq!(s.end(a).await.unwrap_err(), StoreError::EpisodeEnded(a));
         assert_eq!(s.live().await.unwrap(), 1);
-        s.start(budget(1.0), None).await.unwrap();
+        s.start(budget(1.0), None, &m1()).await.unwrap();
         let unknown: EpisodeId = "00000000000000000000000000000001".parse().unwrap();
         assert_eq!(s.get(unknown).await.unwrap_err(), StoreError::UnknownEpisode(unknown));
         assert_eq!(
@@ -193,11 +198,39 @@ async fn ended_and_unknown_episodes() {
 }
 
 #[tokio::test]
-async fn ended_episodes_beyond_the_cap_are_forgotten() {
-    for (s, _redis) in stores(1, "m1").await {
-        let a = s.start(budget(1.0), None).await.unwrap().episode_id;
+async fn live_episodes_are_counted_by_model_and_decided_by_theirs() {
+    for (s, _redis) in stores(10).await {
+        let (one, two) = (m1(), ModelKey::new("m2"));
+        let a = s.start(budget(1.0), None, &one).await.unwrap().episode_id;
+        s.start(budget(1.0), None, &one).await.unwrap();
+        let c = s.start(budget(1.0), None, &two).await.unwrap();
+        assert_eq!(&*c.model_version, "m2");
+        let counts = (s.live_on(&one).await.unwrap(), s.live_on(&two).await.unwrap());
+        assert_eq!(counts, (2, 1), "{}", s.kind());
+        let seen = std::sync::Mutex::new(Vec::new());
+        let acted = s
+            .act(c.episode_id, &[0.0], None, |model: &str, st: &Stepper| {
+                seen.lock().unwrap().push(model.to_string());
+                halve(model, st)
+            })
+            .await
+            .unwrap();
+        assert_eq!(&*acted.model_version, "m2");
+        assert_eq!(*seen.lock().unwrap(), ["m2"], "{}", s.kind());
         s.end(a).await.unwrap();
-        let b = s.start(budget(1.0), None).await.unwrap().episode_id;
+        s.end(c.episode_id).await.unwrap();
+        let counts = (s.live_on(&one).await.unwrap(), s.live_on(&two).await.unwrap());
+        assert_eq!(counts, (1, 0), "{}", s.kind());
+        assert_eq!(s.live().await.unwrap(), 1);
+    }
+}
+
+#[tokio::test]
+async fn ended_episodes_beyond_the_cap_are_forgotten() {
+    for (s, _redis) in stores(1).await {
+        let a = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
+        s.end(a).await.unwrap();
+        let b = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
         s.end(b).await.unwrap();
         assert!(s.get(a).await.unwrap().ended, "{}", s.kind());
         assert_eq!(
@@ -211,9 +244,9 @@ async fn ended_episodes_beyond_the_cap_are_forgotten() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn parallel_acts_on_one_episode_are_serialized() {
-    for (s, _redis) in stores(10, "m1").await {
+    for (s, _redis) in stores(10).await {
         let s = Arc::new(s);
-        let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+        let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
         let tasks: Vec<_> = (0..40)
             .map(|_| {
                 let s = s.clone();
@@ -239,20 +272,20 @@ async fn parallel_acts_on_one_episode_are_serialized() {
 }
 
 /// Two Redis stores on one Redis and prefix: two replicas.
-async fn replicas(redis: &Redis, models: [&str; 2], prefix: &str) -> (Episodes, Episodes) {
+async fn replicas(redis: &Redis, prefix: &str) -> (Episodes, Episodes) {
     let spec = StoreSpec::Redis {
         url: redis.url(),
         prefix: prefix.into(),
     };
-    let open = |m| Episodes::open(&spec, config(100), m, Arc::new(SystemClock));
-    (open(models[0]).await.unwrap(), open(models[1]).await.unwrap())
+    let open = || Episodes::open(&spec, config(100), Arc::new(SystemClock));
+    (open().await.unwrap(), open().await.unwrap())
 }
 
 #[tokio::test]
-async fn replicas_share_episodes_and_refuse_another_models() {
+async fn replicas_share_episodes_and_decide_them_on_their_model() {
     let Some(redis) = Redis::start() else { return };
-    let (a, b) = replicas(&redis, ["m1", "m1"], "bftq").await;
-    let id = a.start(budget(1.0), Some(3)).await.unwrap().episode_id;
+    let (a, b) = replicas(&redis, "bftq").await;
+    let id = a.start(budget(1.0), Some(3), &m1()).await.unwrap().episode_id;
     let first = a.act(id, &[0.0], None, halve).await.unwrap();
     // A retry of step 0 sent to the other replica: the same decision, no spending.
     let retried = b.act(id, &[0.0], Some(0), halve).await.unwrap();
@@ -294,11 +327,22 @@ async fn replicas_share_episodes_and_refuse_another_models() {
         StoreError::EpisodeEnded(id)
     );
     assert_eq!(a.live().await.unwrap(), 0);
-    let id = a.start(budget(1.0), Some(4)).await.unwrap().episode_id;
+    let id = a.start(budget(1.0), Some(4), &m1()).await.unwrap().episode_id;
     a.act(id, &[0.0], None, halve).await.unwrap();
-    // A replica serving another model refuses the episode, naming both.
-    let (_, other) = replicas(&redis, ["m1", "m2"], "bftq").await;
-    let e = other.act(id, &[0.0], None, halve).await.unwrap_err();
+    // Another replica is told the episode's model; one that has not
+    // loaded it refuses, and the episode is unchanged.
+    let (_, other) = replicas(&redis, "bftq").await;
+    let only_m2 = |model: &str, st: &Stepper| {
+        if model == "m2" {
+            halve(model, st)
+        } else {
+            Err(StoreError::ModelMismatch {
+                episode: model.into(),
+                served: "m2".into(),
+            })
+        }
+    };
+    let e = other.act(id, &[0.0], None, only_m2).await.unwrap_err();
     assert_eq!(
         e,
         StoreError::ModelMismatch {
@@ -306,16 +350,19 @@ async fn replicas_share_episodes_and_refuse_another_models() {
             served: "m2".into()
         }
     );
+    assert_eq!(other.get(id).await.unwrap().step, 1);
     // Another prefix is another service: it knows nothing of the episode.
-    let (elsewhere, _) = replicas(&redis, ["m1", "m1"], "other").await;
+    let (elsewhere, _) = replicas(&redis, "other").await;
     assert_eq!(elsewhere.get(id).await.unwrap_err(), StoreError::UnknownEpisode(id));
     let keys = redis.cli(&["--scan", "--pattern", "bftq:*"]);
     let mut keys: Vec<&str> = keys.lines().collect();
     keys.sort_unstable();
     let first = "bftq:ep:".to_string();
-    assert_eq!(keys.len(), 4, "{keys:?}");
+    assert_eq!(keys.len(), 5, "{keys:?}");
     assert!(keys.iter().filter(|k| k.starts_with(&first)).count() == 2, "{keys:?}");
-    assert!(keys.contains(&"bftq:live") && keys.contains(&"bftq:ended"), "{keys:?}");
+    for key in ["bftq:live", "bftq:ended", "bftq:models:m1:live"] {
+        assert!(keys.contains(&key), "{key} not in {keys:?}");
+    }
 }
 
 #[tokio::test]
@@ -329,8 +376,8 @@ async fn redis_expires_episodes_and_every_use_refreshes_the_ttl() {
         ttl: Duration::from_secs(100),
         ..config(10)
     };
-    let s = Episodes::open(&spec, cfg, "m1", Arc::new(SystemClock)).await.unwrap();
-    let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    let s = Episodes::open(&spec, cfg, Arc::new(SystemClock)).await.unwrap();
+    let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
     let key = format!("ttl:ep:{id}");
     let pttl = || redis.cli(&["PTTL", &key]).parse::<i64>().unwrap();
     assert!((90_000..=100_000).contains(&pttl()), "{}", pttl());
@@ -345,7 +392,7 @@ async fn redis_expires_episodes_and_every_use_refreshes_the_ttl() {
     s.end(id).await.unwrap();
     assert!(pttl() > 90_000, "an ended episode is kept until its TTL");
     // Expired by Redis: gone, and no longer counted.
-    let other = s.start(budget(1.0), None).await.unwrap().episode_id;
+    let other = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
     redis.cli(&["PEXPIRE", &format!("ttl:ep:{other}"), "1"]);
     redis.cli(&["ZADD", "ttl:live", "1", &other.to_string()]);
     tokio::time::sleep(Duration::from_millis(20)).await;
@@ -360,14 +407,14 @@ async fn redis_away_is_unavailable_and_its_return_is_noticed() {
         url: redis.url(),
         prefix: "away".into(),
     };
-    let s = Episodes::open(&spec, config(10), "m1", Arc::new(SystemClock))
+    let s = Episodes::open(&spec, config(10), Arc::new(SystemClock))
         .await
         .unwrap();
     s.ready().await.unwrap();
     redis.stop();
     assert!(matches!(s.ready().await, Err(StoreError::Unavailable(_))));
     assert!(matches!(
-        s.start(budget(1.0), None).await,
+        s.start(budget(1.0), None, &m1()).await,
         Err(StoreError::Unavailable(_))
     ));
     redis.restart();
@@ -381,7 +428,7 @@ async fn redis_away_is_unavailable_and_its_return_is_noticed() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     assert!(back, "the store did not reconnect");
-    let id = s.start(budget(1.0), None).await.unwrap().episode_id;
+    let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
     s.act(id, &[0.0], None, halve).await.unwrap();
     // Redis unreachable at start: a clear error.
     let port = redis.port;
@@ -390,7 +437,7 @@ async fn redis_away_is_unavailable_and_its_return_is_noticed() {
         url: format!("redis://127.0.0.1:{port}"),
         prefix: "away".into(),
     };
-    let e = Episodes::open(&spec, config(10), "m1", Arc::new(SystemClock))
+    let e = Episodes::open(&spec, config(10), Arc::new(SystemClock))
         .await
         .unwrap_err();
     assert!(

@@ -38,6 +38,9 @@ pub(crate) struct DecisionAnswer<'a> {
     mode: &'a str,
     #[serde(skip_serializing_if = "Option::is_none")]
     floor: Option<f64>,
+    /// The fingerprint of the model that decided.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    model_version: Option<&'a str>,
 }
 
 impl<'a> DecisionAnswer<'a> {
@@ -60,6 +63,7 @@ impl<'a> DecisionAnswer<'a> {
             budget_used: d.budget_used,
             mode: d.mode,
             floor: d.floor.map(|f| f.price),
+            model_version: None,
         }
     }
 
@@ -69,16 +73,18 @@ impl<'a> DecisionAnswer<'a> {
             episode_id: Some(id),
             budget: Some(acted.budget),
             step: Some(acted.step),
+            model_version: Some(&acted.model_version),
             ..Self::new(&acted.decision)
         }
     }
 
     /// `POST /v1/act`: the decision with the budget and seed it was made
     /// with, so that it can be replayed.
-    pub(crate) fn stateless(budget: f64, seed: u64, d: &'a Decision) -> Self {
+    pub(crate) fn stateless(budget: f64, seed: u64, d: &'a Decision, model_version: &'a str) -> Self {
         DecisionAnswer {
             budget: Some(budget),
             seed: Some(seed),
+            model_version: Some(model_version),
             ..Self::new(d)
         }
     }

@@ -6,6 +6,8 @@ use std::time::Duration;
 
 use clap::Args;
 
+use super::domain::AdminToken;
+use super::models::{ModelSet, ModelSource};
 use super::store::StoreSpec;
 use crate::model::{Model, ModelError};
 use crate::policy::Mode;
@@ -17,9 +19,27 @@ const EMBEDDED_NAME: &str = "<embedded paper-5x5 model>";
 /// `bftq serve`: every flag can also be set by its environment variable.
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
-    /// Model file [default: the embedded paper-5x5 model].
+    /// Model file; repeat to serve several (the first is active) [default:
+    /// the embedded paper-5x5 model, unless --models is given].
     #[arg(long, env = "BFTQ_MODEL")]
-    pub model: Option<PathBuf>,
+    pub model: Vec<PathBuf>,
+    /// Serve every *.bftq file of this directory too (by file name, after
+    /// any --model); SIGHUP re-reads it.
+    #[arg(long, env = "BFTQ_MODELS", value_name = "DIR")]
+    pub models: Option<PathBuf>,
+    /// Fingerprint of the model new episodes use [default: the first loaded].
+    #[arg(long, env = "BFTQ_ACTIVE", value_name = "FINGERPRINT")]
+    pub active: Option<String>,
+    /// Enables the admin API (/v1/admin/...), which requires
+    /// `Authorization: Bearer TOKEN`; without it there is no admin API.
+    #[arg(long, env = "BFTQ_ADMIN_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    pub admin_token: Option<String>,
+    /// Size limit of a model upload in bytes (larger answers 413).
+    #[arg(long, env = "BFTQ_ADMIN_BODY_LIMIT", default_value_t = 1 << 30)]
+    pub admin_body_limit: u64,
+    /// Seconds an admin request may take, an upload's transfer and checks included.
+    #[arg(long, env = "BFTQ_ADMIN_TIMEOUT", default_value_t = 600)]
+    pub admin_timeout: u64,
     /// Address to listen on (HOST:PORT; port 0 picks a free one).
     #[arg(long, env = "BFTQ_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: String,
@@ -72,6 +92,12 @@ pub struct Settings {
     pub concurrency: usize,
     /// Where episodes live.
     pub store: StoreSpec,
+    /// The admin API's bearer token; none: no admin API.
+    pub admin_token: Option<AdminToken>,
+    /// Size limit of a model upload in bytes.
+    pub admin_body_limit: u64,
+    /// Time an admin request may take.
+    pub admin_timeout: Duration,
 }
 
 impl Default for Settings {
@@ -87,6 +113,9 @@ impl Default for Settings {
             request_timeout: Duration::from_secs(10),
             concurrency: 1024,
             store: StoreSpec::Memory,
+            admin_token: None,
+            admin_body_limit: 1 << 30,
+            admin_timeout: Duration::from_secs(600),
         }
     }
 }
@@ -110,6 +139,8 @@ impl Settings {
             ("max episodes", self.max_episodes == 0),
             ("body limit", self.body_limit == 0),
             ("concurrency", self.concurrency == 0),
+            ("admin body limit", self.admin_body_limit == 0),
+            ("admin timeout", self.admin_timeout.is_zero()),
         ];
         if let Some((name, _)) = positive.iter().find(|(_, zero)| *zero) {
             return Err(ServerError::Config(format!("the {name} must be greater than 0")));
@@ -148,20 +179,22 @@ pub enum ServerError {
 /// Everything `serve` needs, checked.
 #[derive(Debug)]
 pub(crate) struct Config {
-    pub model: Model,
+    pub models: ModelSet,
     pub listener: std::net::TcpListener,
     pub settings: Settings,
     pub workers: Option<usize>,
 }
 
 impl Config {
-    /// Loads the model, checks the limits, binds the address (in this order,
-    /// so a bad model never holds a port).
+    /// Loads the models, checks the limits, binds the address (in this
+    /// order, so a bad model never holds a port).
     pub fn from_args(args: ServeArgs) -> Result<Config, ServerError> {
-        let model = match &args.model {
-            Some(path) => Model::load(path)?,
-            None => embedded_model()?,
+        let models = if args.model.is_empty() && args.models.is_none() {
+            ModelSet::new(vec![(embedded_model()?, ModelSource::Embedded)], args.active.clone(), None)
+        } else {
+            ModelSet::load(&args.model, args.models.as_deref(), args.active.clone())?
         };
+        let admin_token = args.admin_token.as_deref().map(AdminToken::new).transpose().map_err(ServerError::Config)?;
         if args.workers == Some(0) {
             return Err(ServerError::Config(
                 "the number of workers must be greater than 0".into(),
@@ -177,6 +210,9 @@ impl Config {
             request_timeout: Duration::from_secs(args.request_timeout),
             concurrency: args.concurrency,
             store: StoreSpec::parse(&args.store, &args.store_prefix).map_err(ServerError::Config)?,
+            admin_token,
+            admin_body_limit: args.admin_body_limit,
+            admin_timeout: Duration::from_secs(args.admin_timeout),
         };
         settings.check()?;
         let bind_error = |source| ServerError::Bind {
@@ -187,7 +223,7 @@ impl Config {
         // tokio takes over a std listener only in non-blocking mode.
         listener.set_nonblocking(true).map_err(bind_error)?;
         Ok(Config {
-            model,
+            models,
             listener,
             settings,
             workers: args.workers,

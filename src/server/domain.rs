@@ -164,6 +164,42 @@ impl Entropy {
     }
 }
 
+/// The admin API's bearer token. Its `Debug` does not show it; comparing
+/// a presented token takes the same time wherever they differ.
+#[derive(Clone, PartialEq, Eq)]
+pub struct AdminToken(String);
+
+impl std::fmt::Debug for AdminToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("AdminToken(<redacted>)")
+    }
+}
+
+impl AdminToken {
+    /// A token: printable ASCII without spaces (what an `Authorization`
+    /// header carries), not empty.
+    pub fn new(token: &str) -> Result<AdminToken, String> {
+        if token.is_empty() || !token.bytes().all(|b| b.is_ascii_graphic()) {
+            return Err("the admin token must be printable ASCII without spaces, and not empty".into());
+        }
+        if token.len() < 16 {
+            tracing::warn!("the admin token is shorter than 16 characters: easy to guess");
+        }
+        Ok(AdminToken(token.to_string()))
+    }
+
+    /// Whether `presented` is the token, in time that depends on the
+    /// lengths only, never on where the bytes differ.
+    pub fn matches(&self, presented: &[u8]) -> bool {
+        let token = self.0.as_bytes();
+        let mut diff = u8::from(token.len() != presented.len());
+        for (i, &b) in token.iter().enumerate() {
+            diff |= b ^ presented.get(i).copied().unwrap_or(!b);
+        }
+        std::hint::black_box(diff) == 0
+    }
+}
+
 /// `t` as RFC 3339 in UTC with milliseconds, e.g. `2026-12-12T05:11:00.000Z`.
 pub(crate) fn rfc3339(t: SystemTime) -> String {
     let d = t.duration_since(UNIX_EPOCH).unwrap_or_default();
@@ -246,6 +282,18 @@ mod tests {
         ] {
             assert_eq!(read(bad), None, "{bad}");
         }
+    }
+
+    #[test]
+    fn admin_tokens_match_only_themselves() {
+        let t = AdminToken::new("s3cret-token-0123").expect("a valid token");
+        assert!(t.matches(b"s3cret-token-0123"));
+        for other in [&b"s3cret-token-0124"[..], b"s3cret-token-012", b"s3cret-token-01234", b"", b"S3cret-token-0123"] {
+            assert!(!t.matches(other), "{:?}", String::from_utf8_lossy(other));
+        }
+        assert!(AdminToken::new("").is_err());
+        assert!(AdminToken::new("two words").is_err());
+        assert_eq!(format!("{t:?}"), "AdminToken(<redacted>)");
     }
 
     #[test]

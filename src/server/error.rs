@@ -15,7 +15,12 @@
 //! | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one (same state) | `{"expected", "found"}` |
 //! | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
 //! | `invalid_value` | 422 | valid JSON, invalid values | `{"field", "path"}` |
-//! | `model_mismatch` | 409 | the episode was started on a model this server does not serve | `{"episode_model", "served_model"}` |
+//! | `model_mismatch` | 409 | the episode was started on a model this server has not loaded | `{"episode_model", "served_model"}` (the models loaded) |
+//! | `unauthorized` | 401 | an admin route without `Authorization: Bearer TOKEN`; with `WWW-Authenticate: Bearer` | `{}` |
+//! | `forbidden` | 403 | an admin route with another token | `{}` |
+//! | `unknown_model` | 404 | an admin route naming a model that is not loaded | `{"fingerprint"}` |
+//! | `model_in_use` | 409 | deleting the active model, the canary, or a model with live episodes | `{"fingerprint", "live_episodes"}` |
+//! | `invalid_model` | 422 | an uploaded model file that does not load (the loader's message) | `{}` |
 //! | `too_many_episodes` | 503 | `--max-episodes` live episodes already | `{"max_episodes"}` |
 //! | `store_unavailable` | 503 | the episode store (Redis) cannot be reached; with `Retry-After` | `{"retry_after_seconds"}` |
 //! | `overloaded` | 503 | `--concurrency` requests already in flight | `{}` |
@@ -71,8 +76,22 @@ pub enum ApiError {
     TooManyEpisodes(usize),
     #[error("the server is at its limit of concurrent requests: retry later")]
     Overloaded,
-    #[error("episode runs on model {episode}, which this server does not serve (it serves {served})")]
+    #[error("episode runs on model {episode}, which this server has not loaded (it has {served})")]
     ModelMismatch { episode: String, served: String },
+    #[error("the admin API needs the header Authorization: Bearer TOKEN")]
+    Unauthorized,
+    #[error("wrong admin token")]
+    Forbidden,
+    #[error("no model {0} is loaded")]
+    UnknownModel(String),
+    #[error("{message}")]
+    ModelInUse {
+        fingerprint: String,
+        live_episodes: usize,
+        message: String,
+    },
+    #[error("the model file was refused: {0}")]
+    InvalidModel(String),
     /// The episode store cannot be reached; why is logged.
     #[error("the episode store is unavailable: retry later")]
     StoreUnavailable(String),
@@ -98,9 +117,14 @@ impl ApiError {
             ApiError::NotFound { .. } | ApiError::UnknownEpisode(_) => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
-            ApiError::EpisodeEnded(_) | ApiError::StepConflict { .. } | ApiError::ModelMismatch { .. } => {
-                StatusCode::CONFLICT
-            }
+            ApiError::EpisodeEnded(_)
+            | ApiError::StepConflict { .. }
+            | ApiError::ModelMismatch { .. }
+            | ApiError::ModelInUse { .. } => StatusCode::CONFLICT,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden => StatusCode::FORBIDDEN,
+            ApiError::UnknownModel(_) => StatusCode::NOT_FOUND,
+            ApiError::InvalidModel(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::InvalidValue { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::TooManyEpisodes(_) | ApiError::Overloaded | ApiError::StoreUnavailable(_) => {
@@ -125,6 +149,11 @@ impl ApiError {
             ApiError::TooManyEpisodes(_) => "too_many_episodes",
             ApiError::Overloaded => "overloaded",
             ApiError::ModelMismatch { .. } => "model_mismatch",
+            ApiError::Unauthorized => "unauthorized",
+            ApiError::Forbidden => "forbidden",
+            ApiError::UnknownModel(_) => "unknown_model",
+            ApiError::ModelInUse { .. } => "model_in_use",
+            ApiError::InvalidModel(_) => "invalid_model",
             ApiError::StoreUnavailable(_) => "store_unavailable",
             ApiError::Internal(_) => "internal",
         }
@@ -142,6 +171,12 @@ impl ApiError {
             ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
             ApiError::ModelMismatch { episode, served } => json!({ "episode_model": episode, "served_model": served }),
             ApiError::StoreUnavailable(_) => json!({ "retry_after_seconds": RETRY_AFTER_SECONDS }),
+            ApiError::UnknownModel(fingerprint) => json!({ "fingerprint": fingerprint }),
+            ApiError::ModelInUse {
+                fingerprint,
+                live_episodes,
+                ..
+            } => json!({ "fingerprint": fingerprint, "live_episodes": live_episodes }),
             _ => json!({}),
         }
     }
@@ -165,6 +200,12 @@ impl IntoResponse for ApiError {
             response
                 .headers_mut()
                 .insert(axum::http::header::RETRY_AFTER, RETRY_AFTER_SECONDS.into());
+        }
+        if matches!(self, ApiError::Unauthorized) {
+            response.headers_mut().insert(
+                axum::http::header::WWW_AUTHENTICATE,
+                axum::http::HeaderValue::from_static("Bearer"),
+            );
         }
         response
     }

@@ -5,16 +5,18 @@
 //! | `bftq_http_requests_total` | counter | `route`, `method`, `status` | answers sent |
 //! | `bftq_http_request_duration_seconds` | histogram | `route`, `method`, `status` | seconds from the request to the answer's head |
 //! | `bftq_live_episodes` | gauge | | live episodes, when scraped |
-//! | `bftq_decisions_total` | counter | `action` (its name) | decisions made, stateless and in episodes (a retried step replays one: not counted) |
-//! | `bftq_infeasible_decisions_total` | counter | | decisions where no action met the budget |
-//! | `bftq_clamped_budgets_total` | counter | | decisions whose budget was above the model's grid |
-//! | `bftq_model_info` | gauge | `fingerprint`, `algorithm`, `mode` | 1: the model served |
+//! | `bftq_decisions_total` | counter | `action` (its name), `model` | decisions made, stateless and in episodes (a retried step replays one: not counted) |
+//! | `bftq_infeasible_decisions_total` | counter | `model` | decisions where no action met the budget |
+//! | `bftq_clamped_budgets_total` | counter | `model` | decisions whose budget was above the model's grid |
+//! | `bftq_model_info` | gauge | `fingerprint`, `algorithm`, `mode` | 1 while the model is loaded, 0 once dropped |
+//! | `bftq_model_share` | gauge | `fingerprint` | the share of new episodes the model gets (1 − the canary's share for the active model) |
 //! | `bftq_store_call_duration_seconds` | histogram | `op`, `store` | seconds per episode-store call (`start`, `act`, `get`, `end`, `live`, `ready`) |
 //! | `bftq_store_errors_total` | counter | `kind` | store failures: `unavailable`, `corrupt` |
 //!
 //! `route` is the matched path template (`/v1/episodes/{id}/act`), never the
 //! raw path, or `unmatched` for an unknown path; `method` is one of the
-//! standard methods or `other`. Both keep the number of series bounded.
+//! standard methods or `other`. Both keep the number of series bounded;
+//! `model` is a fingerprint, one per model loaded in the process's life.
 //!
 //! Each server has its own registry: a `PrometheusRecorder` that is *not*
 //! installed as the process-wide `metrics` recorder, so that servers in one
@@ -46,6 +48,7 @@ const DECISIONS: &str = "bftq_decisions_total";
 const INFEASIBLE: &str = "bftq_infeasible_decisions_total";
 const CLAMPED: &str = "bftq_clamped_budgets_total";
 const MODEL_INFO: &str = "bftq_model_info";
+const MODEL_SHARE: &str = "bftq_model_share";
 const STORE_DURATION: &str = "bftq_store_call_duration_seconds";
 const STORE_ERRORS: &str = "bftq_store_errors_total";
 
@@ -76,14 +79,41 @@ struct HttpSeries {
     duration: Histogram,
 }
 
-/// What the model is, for `bftq_model_info`.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct ModelLabels<'a> {
-    pub fingerprint: &'a str,
-    pub algorithm: &'a str,
-    pub mode: &'a str,
-    /// `memory` or `redis`: the `store` label of the store's metrics.
-    pub store: &'static str,
+/// The series of one model: its decisions, and what it is.
+#[derive(Debug)]
+pub(crate) struct ModelSeries {
+    /// One per action index.
+    decisions: Vec<Counter>,
+    infeasible: Counter,
+    clamped: Counter,
+    info: Gauge,
+    share: Gauge,
+}
+
+impl ModelSeries {
+    /// Counts one decision.
+    pub(crate) fn decided(&self, decision: &crate::policy::Decision) {
+        if let Some(c) = self.decisions.get(decision.action) {
+            c.increment(1);
+        }
+        if decision.infeasible {
+            self.infeasible.increment(1);
+        }
+        if decision.budget_clamped {
+            self.clamped.increment(1);
+        }
+    }
+
+    /// The share of new episodes the model gets.
+    pub(crate) fn set_share(&self, share: f64) {
+        self.share.set(share);
+    }
+
+    /// The model was dropped.
+    pub(crate) fn dropped(&self) {
+        self.info.set(0.0);
+        self.share.set(0.0);
+    }
 }
 
 /// One server's metrics.
@@ -95,10 +125,8 @@ pub(crate) struct Metrics {
     /// Keyed by [`series_key`].
     http: RwLock<HashMap<u32, HttpSeries>>,
     live: Gauge,
-    /// One per action index.
-    decisions: Vec<Counter>,
-    infeasible: Counter,
-    clamped: Counter,
+    /// The `mode` label of `bftq_model_info`.
+    mode: String,
     /// One per [`STORE_OPS`].
     store_duration: Vec<Histogram>,
     /// One per [`STORE_ERROR_KINDS`].
@@ -114,13 +142,10 @@ impl fmt::Debug for Metrics {
 }
 
 impl Metrics {
-    /// A registry for a server answering `routes` (path templates) with a
-    /// model of these `actions`.
-    pub(crate) fn new(
-        routes: &[&'static str],
-        actions: &[String],
-        model: ModelLabels<'_>,
-    ) -> Result<Self, ServerError> {
+    /// A registry for a server answering `routes` (path templates), its
+    /// decisions made in `mode`, its episodes in `store` (`memory` or
+    /// `redis`).
+    pub(crate) fn new(routes: &[&'static str], mode: &str, store: &'static str) -> Result<Self, ServerError> {
         let recorder = PrometheusBuilder::new()
             .set_buckets_for_metric(Matcher::Full(DURATION.to_string()), BUCKETS)
             .and_then(|b| b.set_buckets_for_metric(Matcher::Full(STORE_DURATION.to_string()), BUCKETS))
@@ -130,22 +155,7 @@ impl Metrics {
         let counter = |name: &'static str, labels: Vec<Label>| {
             recorder.register_counter(&Key::from_parts(name, labels), &METADATA)
         };
-        let decisions = actions
-            .iter()
-            .map(|a| counter(DECISIONS, vec![Label::new("action", a.clone())]))
-            .collect();
-        let infeasible = counter(INFEASIBLE, vec![]);
-        let clamped = counter(CLAMPED, vec![]);
         let live = recorder.register_gauge(&Key::from_name(LIVE), &METADATA);
-        let info = [
-            ("fingerprint", model.fingerprint),
-            ("algorithm", model.algorithm),
-            ("mode", model.mode),
-        ]
-        .map(|(k, v)| Label::new(k, v.to_string()));
-        recorder
-            .register_gauge(&Key::from_parts(MODEL_INFO, info.to_vec()), &METADATA)
-            .set(1.0);
         let mut unique: Vec<&'static str> = Vec::new();
         for r in routes {
             if !unique.contains(r) {
@@ -155,7 +165,7 @@ impl Metrics {
         let store_duration = STORE_OPS
             .iter()
             .map(|op| {
-                let labels = vec![Label::new("op", *op), Label::new("store", model.store)];
+                let labels = vec![Label::new("op", *op), Label::new("store", store)];
                 recorder.register_histogram(&Key::from_parts(STORE_DURATION, labels), &METADATA)
             })
             .collect();
@@ -171,26 +181,35 @@ impl Metrics {
             routes: unique,
             http: RwLock::new(HashMap::new()),
             live,
-            decisions,
-            infeasible,
-            clamped,
+            mode: mode.to_string(),
         })
     }
 
-    /// Counts one decision.
-    pub(crate) fn decided(&self, decision: &crate::policy::Decision) {
-        if let Some(c) = self.decisions.get(decision.action) {
-            c.increment(1);
-        }
-        if decision.infeasible {
-            self.infeasible.increment(1);
-        }
-        if decision.budget_clamped {
-            self.clamped.increment(1);
+    /// The series of the model `fingerprint` (registered once: the same
+    /// model loaded again counts on).
+    pub(crate) fn model_series(&self, fingerprint: &str, algorithm: &str, actions: &[String]) -> ModelSeries {
+        let model = || Label::new("model", fingerprint.to_string());
+        let counter = |name: &'static str, mut labels: Vec<Label>| {
+            labels.push(model());
+            self.recorder.register_counter(&Key::from_parts(name, labels), &METADATA)
+        };
+        let info = [("fingerprint", fingerprint), ("algorithm", algorithm), ("mode", &self.mode)]
+            .map(|(k, v)| Label::new(k, v.to_string()));
+        let info = self.recorder.register_gauge(&Key::from_parts(MODEL_INFO, info.to_vec()), &METADATA);
+        info.set(1.0);
+        let share = vec![Label::new("fingerprint", fingerprint.to_string())];
+        ModelSeries {
+            decisions: actions
+                .iter()
+                .map(|a| counter(DECISIONS, vec![Label::new("action", a.clone())]))
+                .collect(),
+            infeasible: counter(INFEASIBLE, vec![]),
+            clamped: counter(CLAMPED, vec![]),
+            info,
+            share: self.recorder.register_gauge(&Key::from_parts(MODEL_SHARE, share), &METADATA),
         }
     }
 
-    /// Counts one answer.
     /// The index of a route template (`routes.len()` for none or unknown).
     fn route_index(&self, route: Option<&str>) -> usize {
         route
@@ -267,7 +286,7 @@ impl Metrics {
 }
 
 fn describe(recorder: &PrometheusRecorder) {
-    let help: [(&'static str, Option<Unit>, &'static str); 9] = [
+    let help: [(&'static str, Option<Unit>, &'static str); 10] = [
         (
             REQUESTS,
             Some(Unit::Count),
@@ -286,19 +305,20 @@ fn describe(recorder: &PrometheusRecorder) {
         (
             DECISIONS,
             Some(Unit::Count),
-            "Decisions made (stateless and episode acts) by sampled action.",
+            "Decisions made (stateless and episode acts) by sampled action and model.",
         ),
         (
             INFEASIBLE,
             Some(Unit::Count),
-            "Decisions for which no action was expected to meet the budget.",
+            "Decisions for which no action was expected to meet the budget, by model.",
         ),
         (
             CLAMPED,
             Some(Unit::Count),
-            "Decisions whose budget was above the model's grid and lowered to its top.",
+            "Decisions whose budget was above the model's grid and lowered to its top, by model.",
         ),
-        (MODEL_INFO, None, "The model served (always 1)."),
+        (MODEL_INFO, None, "A model of this server: 1 while loaded, 0 once dropped."),
+        (MODEL_SHARE, None, "The share of new episodes a model gets (active and canary)."),
         (
             STORE_DURATION,
             Some(Unit::Seconds),
@@ -314,7 +334,7 @@ fn describe(recorder: &PrometheusRecorder) {
         let name = KeyName::from_const_str(name);
         if name.as_str() == DURATION || name.as_str() == STORE_DURATION {
             recorder.describe_histogram(name, unit, text.into());
-        } else if name.as_str() == LIVE || name.as_str() == MODEL_INFO {
+        } else if [LIVE, MODEL_INFO, MODEL_SHARE].contains(&name.as_str()) {
             recorder.describe_gauge(name, unit, text.into());
         } else {
             recorder.describe_counter(name, unit, text.into());
@@ -350,13 +370,7 @@ mod tests {
     use super::*;
 
     fn metrics() -> Metrics {
-        let model = ModelLabels {
-            fingerprint: "f00",
-            algorithm: "bftq",
-            mode: "fitted",
-            store: "memory",
-        };
-        let m = Metrics::new(&["/a", "/b/{id}", "/b/{id}"], &["left".into(), "right".into()], model);
+        let m = Metrics::new(&["/a", "/b/{id}", "/b/{id}"], "fitted", "memory");
         m.unwrap_or_else(|e| panic!("{e}"))
     }
 
@@ -373,6 +387,8 @@ mod tests {
         answer(Some("/nope"), &Method::GET, StatusCode::NOT_FOUND);
         let brew = Method::from_bytes(b"BREW").unwrap_or(Method::GET);
         answer(Some("/a"), &brew, StatusCode::METHOD_NOT_ALLOWED);
+        let series = m.model_series("f00", "bftq", &["left".into(), "right".into()]);
+        series.set_share(0.9);
         let text = m.render(Some(3));
         for line in [
             r#"bftq_http_requests_total{route="/b/{id}",method="POST",status="200"} 2"#,
@@ -381,9 +397,10 @@ mod tests {
             r#"bftq_http_request_duration_seconds_bucket{route="/b/{id}",method="POST",status="200",le="0.001"} 2"#,
             r#"bftq_http_request_duration_seconds_count{route="/b/{id}",method="POST",status="200"} 2"#,
             "bftq_live_episodes 3",
-            r#"bftq_decisions_total{action="left"} 0"#,
-            "bftq_infeasible_decisions_total 0",
+            r#"bftq_decisions_total{action="left",model="f00"} 0"#,
+            r#"bftq_infeasible_decisions_total{model="f00"} 0"#,
             r#"bftq_model_info{fingerprint="f00",algorithm="bftq",mode="fitted"} 1"#,
+            r#"bftq_model_share{fingerprint="f00"} 0.9"#,
             "# TYPE bftq_http_request_duration_seconds histogram",
         ] {
             assert!(text.lines().any(|l| l == line), "{line} not in\n{text}");

@@ -13,8 +13,12 @@
 //!   holds the two equal) and what the OpenAPI spec, `openapi/openapi.yaml`,
 //!   is tested against.
 //! - `GET /metrics` serves Prometheus metrics: requests and latency by route
-//!   template and status, live episodes, decisions by action, infeasible
-//!   decisions, clamped budgets, the model (the `metrics` module lists them).
+//!   template and status, live episodes, decisions by action and model,
+//!   infeasible decisions, clamped budgets, the models (the `metrics` module
+//!   lists them).
+//! - Models: a server holds a catalog of models keyed by fingerprint
+//!   (`models`), changed by the admin API and SIGHUP (`lifecycle`); an
+//!   episode is decided to its end by the model it started on.
 //!
 //! Episodes live in an [`EpisodeStore`]; the draw of an episode's step `k` is
 //! `Rng::stream(seed, k)`, so decisions depend only on the model, the seed
@@ -27,20 +31,24 @@ mod config;
 mod domain;
 mod error;
 mod extract;
+mod lifecycle;
 mod metrics;
+mod models;
 mod paths;
 mod routes;
 mod state;
 mod store;
 
 pub use config::{ServeArgs, ServerError, Settings, embedded_model};
-pub use domain::{Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
+pub use domain::{AdminToken, Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
+pub use lifecycle::ReloadReport;
+pub use models::{ModelSet, ModelSource};
 pub use state::{AppState, Shared};
 pub use store::{
-    Acted, Clock, EpisodeStore, EpisodeView, Episodes, ManualClock, RedisStore, StoreConfig, StoreError, StoreSpec,
-    SystemClock,
+    Acted, Clock, Decide, EpisodeStore, EpisodeView, Episodes, ManualClock, ModelKey, RedisStore, StoreConfig,
+    StoreError, StoreSpec, SystemClock,
 };
 
 use std::future::{Future, IntoFuture};
@@ -67,9 +75,16 @@ pub fn routes() -> &'static [(&'static str, &'static str)] {
     paths::ROUTES
 }
 
-/// `bftq serve`: checks the settings, loads the model, binds, prints
-/// `listening on http://ADDR (model FINGERPRINT, mode MODE)` on stdout and
-/// serves until SIGTERM or Ctrl-C.
+/// The admin API's routes, which a server registers only when it has an
+/// admin token ([`Settings::admin_token`]).
+pub fn admin_routes() -> &'static [(&'static str, &'static str)] {
+    paths::ADMIN_ROUTES
+}
+
+/// `bftq serve`: checks the settings, loads the models, binds, prints
+/// `listening on http://ADDR (model FINGERPRINT, mode MODE)` on stdout (the
+/// active model) and serves until SIGTERM or Ctrl-C; SIGHUP re-reads
+/// `--models DIR`.
 pub fn serve(args: ServeArgs) -> Result<(), ServerError> {
     let config = Config::from_args(args)?;
     let mut runtime = tokio::runtime::Builder::new_multi_thread();
@@ -80,9 +95,10 @@ pub fn serve(args: ServeArgs) -> Result<(), ServerError> {
     runtime.block_on(async move {
         let addr = config.listener.local_addr().map_err(ServerError::Serve)?;
         let listener = tokio::net::TcpListener::from_std(config.listener).map_err(ServerError::Serve)?;
-        let state = AppState::open(config.model, config.settings).await?;
+        let state = AppState::open(config.models, config.settings).await?;
         // Before the line below: a signal right after it must find its handler.
         let shutdown = shutdown_signal()?;
+        let reloads = reload_on_hangup(state.clone())?;
         let mut out = std::io::stdout().lock();
         let _ = writeln!(
             out,
@@ -92,8 +108,39 @@ pub fn serve(args: ServeArgs) -> Result<(), ServerError> {
         );
         let _ = out.flush();
         drop(out);
-        run(listener, state, shutdown).await
+        let result = run(listener, state, shutdown).await;
+        reloads.abort();
+        result
     })
+}
+
+/// Re-reads `--models DIR` at every SIGHUP, logging what changed.
+fn reload_on_hangup(state: AppState) -> Result<tokio::task::JoinHandle<()>, ServerError> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut hangup = signal(SignalKind::hangup())
+            .map_err(|e| ServerError::Config(format!("cannot handle signals: {e}")))?;
+        Ok(tokio::spawn(async move {
+            while hangup.recv().await.is_some() {
+                match state.reload().await {
+                    Ok(report) => tracing::info!(
+                        loaded = ?report.loaded,
+                        failed = report.failed.len(),
+                        retiring = ?report.retiring,
+                        "models re-read"
+                    ),
+                    Err(e) => tracing::warn!("cannot re-read the models: {e}"),
+                }
+            }
+        }))
+    }
+    #[cfg(not(unix))]
+    {
+        Ok(tokio::spawn(async move {
+            let _ = state;
+        }))
+    }
 }
 
 /// Serves `state` on `listener` until `shutdown` completes, then stops
@@ -138,10 +185,23 @@ pub async fn run(
 
 /// The router with its middleware, outermost first: metrics, request id, tracing
 /// span, request id echo, panic to 500, middleware errors to JSON, load
-/// shedding over the concurrency limit, timeout, body limit.
+/// shedding over the concurrency limit; then per route group a timeout and
+/// a body limit (the admin API has its own: an upload is large and slow).
 pub fn app(state: AppState) -> Router {
     let settings = state.settings().clone();
-    let timeout_seconds = settings.request_timeout.as_secs_f64();
+    let limits = |timeout: std::time::Duration| {
+        let seconds = timeout.as_secs_f64();
+        ServiceBuilder::new()
+            .layer(HandleErrorLayer::new(move |err| async move {
+                error::from_middleware(err, seconds)
+            }))
+            .layer(TimeoutLayer::new(timeout))
+            .layer(DefaultBodyLimit::max(settings.body_limit))
+    };
+    let mut router = routes::router().layer(limits(settings.request_timeout));
+    if settings.admin_token.is_some() {
+        router = router.merge(routes::admin_router().layer(limits(settings.admin_timeout)));
+    }
     let middleware = ServiceBuilder::new()
         // Outermost: it sees every answer, the middleware's own included.
         .layer(axum::middleware::from_fn_with_state(
@@ -159,16 +219,14 @@ pub fn app(state: AppState) -> Router {
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(CatchPanicLayer::custom(error::from_panic))
         .layer(HandleErrorLayer::new(move |err| async move {
-            error::from_middleware(err, timeout_seconds)
+            error::from_middleware(err, 0.0)
         }))
         // Refuse at once rather than queue: a queued request would wait
         // outside the timeout, for ever.
         .layer(LoadShedLayer::new())
         // Global: a plain ConcurrencyLimitLayer would limit each route apart.
-        .layer(GlobalConcurrencyLimitLayer::new(settings.concurrency))
-        .layer(TimeoutLayer::new(settings.request_timeout))
-        .layer(DefaultBodyLimit::max(settings.body_limit));
-    routes::router().layer(middleware).with_state(state)
+        .layer(GlobalConcurrencyLimitLayer::new(settings.concurrency));
+    routes::with_fallbacks(router).layer(middleware).with_state(state)
 }
 
 fn request_span(req: &Request) -> tracing::Span {
@@ -195,13 +253,16 @@ async fn sweep_forever(state: AppState) {
     }
 }
 
-/// Folds latency samples into their histograms every second, until aborted.
+/// Every second, until aborted: folds latency samples into their
+/// histograms, and drops the models whose file left `--models DIR` once no
+/// episode runs on them.
 async fn metrics_upkeep_forever(state: AppState) {
     let mut tick = tokio::time::interval(std::time::Duration::from_secs(1));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tick.tick().await;
         state.metrics.upkeep();
+        state.drop_unused().await;
     }
 }
 

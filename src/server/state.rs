@@ -4,14 +4,10 @@
 use std::ops::Deref;
 use std::sync::Arc;
 
-use axum::body::Bytes;
-
-use super::answer::ModelView;
 use super::config::{ServerError, Settings};
-use super::metrics::{Metrics, ModelLabels};
+use super::metrics::Metrics;
+use super::models::{Catalog, ModelSet, Models};
 use super::store::{Clock, EpisodeStore, Episodes, StoreConfig, StoreError, StoreSpec, SystemClock};
-use crate::model::Model;
-use crate::policy::BudgetedPolicy;
 
 /// The server's shared state: cloning it is one reference count.
 #[derive(Debug, Clone)]
@@ -20,13 +16,10 @@ pub struct AppState(Arc<Shared>);
 /// What [`AppState`] points to.
 #[derive(Debug)]
 pub struct Shared {
-    pub(crate) policy: BudgetedPolicy,
+    pub(crate) models: Models,
     pub(crate) store: Episodes,
     pub(crate) settings: Settings,
     pub(crate) metrics: Arc<Metrics>,
-    /// The `GET /v1/model` body, rendered once.
-    pub(crate) model_json: Bytes,
-    fingerprint: String,
 }
 
 impl Deref for AppState {
@@ -37,66 +30,54 @@ impl Deref for AppState {
 }
 
 impl AppState {
-    /// Checks `settings` and prepares to serve `model`, its episodes in
-    /// memory (a Redis store is opened by [`AppState::open`]).
-    pub fn new(model: Model, settings: Settings) -> Result<AppState, ServerError> {
-        Self::with_clock(model, settings, Arc::new(SystemClock))
+    /// Checks `settings` and prepares to serve `models` (one [`Model`] or a
+    /// [`ModelSet`]), episodes in memory (a Redis store is opened by
+    /// [`AppState::open`]).
+    ///
+    /// [`Model`]: crate::model::Model
+    pub fn new(models: impl Into<ModelSet>, settings: Settings) -> Result<AppState, ServerError> {
+        Self::with_clock(models, settings, Arc::new(SystemClock))
     }
 
     /// The same, with episodes expiring by `clock` (tests advance a
     /// [`super::ManualClock`] instead of sleeping).
-    pub fn with_clock(model: Model, settings: Settings, clock: Arc<dyn Clock>) -> Result<AppState, ServerError> {
+    pub fn with_clock(
+        models: impl Into<ModelSet>,
+        settings: Settings,
+        clock: Arc<dyn Clock>,
+    ) -> Result<AppState, ServerError> {
         if settings.store != StoreSpec::Memory {
             return Err(ServerError::Config(
                 "a Redis episode store is opened with AppState::open".into(),
             ));
         }
-        let fingerprint = model.fingerprint()?;
-        let store = Episodes::Memory(EpisodeStore::with_clock(store_config(&settings), &fingerprint, clock));
-        Self::assemble(model, settings, fingerprint, store)
+        let store = Episodes::Memory(EpisodeStore::with_clock(store_config(&settings), clock));
+        Self::assemble(models.into(), settings, store)
     }
 
-    /// Checks `settings` and prepares to serve `model`, with the episode
+    /// Checks `settings` and prepares to serve `models`, with the episode
     /// store the settings name; a Redis store must answer now.
-    pub async fn open(model: Model, settings: Settings) -> Result<AppState, ServerError> {
+    pub async fn open(models: impl Into<ModelSet>, settings: Settings) -> Result<AppState, ServerError> {
         settings.check()?;
-        let fingerprint = model.fingerprint()?;
-        let store = Episodes::open(
-            &settings.store,
-            store_config(&settings),
-            &fingerprint,
-            Arc::new(SystemClock),
-        )
-        .await
-        .map_err(|e: StoreError| ServerError::Store(e.to_string()))?;
-        Self::assemble(model, settings, fingerprint, store)
+        let store = Episodes::open(&settings.store, store_config(&settings), Arc::new(SystemClock))
+            .await
+            .map_err(|e: StoreError| ServerError::Store(e.to_string()))?;
+        Self::assemble(models.into(), settings, store)
     }
 
-    fn assemble(
-        model: Model,
-        settings: Settings,
-        fingerprint: String,
-        store: Episodes,
-    ) -> Result<AppState, ServerError> {
+    fn assemble(models: ModelSet, settings: Settings, store: Episodes) -> Result<AppState, ServerError> {
         settings.check()?;
-        let view = ModelView::new(&model, &fingerprint, settings.mode);
-        let model_json = serde_json::to_vec(&view)
-            .map_err(|e| ServerError::Config(format!("cannot render the model description: {e}")))?;
-        let paths: Vec<&'static str> = super::paths::ROUTES.iter().map(|(_, path)| *path).collect();
-        let labels = ModelLabels {
-            fingerprint: &fingerprint,
-            algorithm: &model.policy.algorithm().to_string(),
-            mode: &settings.mode.to_string(),
-            store: store.kind(),
-        };
-        let metrics = Metrics::new(&paths, model.policy.action_names(), labels)?;
+        let mut paths: Vec<&'static str> = super::paths::ROUTES.iter().map(|(_, path)| *path).collect();
+        if settings.admin_token.is_some() {
+            paths.extend(super::paths::ADMIN_ROUTES.iter().map(|(_, path)| *path));
+        }
+        let metrics = Metrics::new(&paths, &settings.mode.to_string(), store.kind())?;
+        let models = Models::new(models, settings.mode, &metrics)?;
         Ok(AppState(Arc::new(Shared {
-            policy: model.policy,
+            models,
             store,
             settings,
             metrics: Arc::new(metrics),
-            model_json: Bytes::from(model_json),
-            fingerprint,
         })))
     }
 }
@@ -110,9 +91,25 @@ fn store_config(settings: &Settings) -> StoreConfig {
 }
 
 impl Shared {
-    /// The served model's fingerprint (its `model_version`).
-    pub fn fingerprint(&self) -> &str {
-        &self.fingerprint
+    /// The active model's fingerprint (the `model_version` of new episodes
+    /// without a canary).
+    pub fn fingerprint(&self) -> String {
+        self.models.catalog().active().fingerprint().to_string()
+    }
+
+    /// The fingerprints of the models loaded, the active one first.
+    pub fn fingerprints(&self) -> Vec<String> {
+        let catalog = self.models.catalog();
+        let active = catalog.active().fingerprint().clone();
+        let mut all = vec![active.to_string()];
+        all.extend(
+            catalog
+                .models()
+                .iter()
+                .filter(|m| *m.fingerprint() != active)
+                .map(|m| m.fingerprint().to_string()),
+        );
+        all
     }
 
     /// The server's settings.
@@ -123,6 +120,11 @@ impl Shared {
     /// The episode store.
     pub fn store(&self) -> &Episodes {
         &self.store
+    }
+
+    /// The catalog of models now.
+    pub(crate) fn catalog(&self) -> Arc<Catalog> {
+        self.models.catalog()
     }
 
     /// Runs one call of the episode store, timed and counted in `/metrics`.

@@ -26,6 +26,8 @@ struct ActBody {
     /// The price floor to follow, one of the model's (`floor` of an earlier
     /// answer); without one, the decision is an episode's first step.
     floor: Option<f64>,
+    /// The fingerprint of a loaded model; without one, the active model.
+    model: Option<String>,
 }
 
 /// A stateless act decides as the first step of an episode with its seed
@@ -34,12 +36,25 @@ async fn act_stateless(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<ActBody>,
 ) -> Result<Response, ApiError> {
+    let catalog = app.catalog();
+    let served = match &body.model {
+        None => catalog.active(),
+        Some(fp) => catalog.get(fp).ok_or_else(|| {
+            ApiError::invalid(
+                "model",
+                None,
+                format!("model {fp} is not loaded (loaded: {})", catalog.fingerprints()),
+            )
+        })?,
+    };
+    let policy = served.policy();
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
-    let variant = body.floor.map(|f| app.policy.floor_index(f)).transpose()?;
+    let variant = body.floor.map(|f| policy.floor_index(f)).transpose()?;
     let decision = Stepper::new(budget, seed)
         .following(variant)
-        .decide(&app.policy, &body.state, app.settings.mode)?;
-    app.metrics.decided(&decision);
-    Ok(extract::Json(DecisionAnswer::stateless(budget, seed, &decision)).into_response())
+        .decide(policy, &body.state, app.settings.mode)?;
+    served.decided(&decision);
+    let answer = DecisionAnswer::stateless(budget, seed, &decision, served.fingerprint());
+    Ok(extract::Json(answer).into_response())
 }

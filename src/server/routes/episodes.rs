@@ -6,7 +6,9 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::Route;
+use crate::policy::Stepper;
 use crate::server::answer::{DecisionAnswer, EpisodeAnswer};
+use crate::server::store::StoreError;
 use crate::server::domain::{Budget, EpisodeId, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
@@ -37,14 +39,26 @@ struct ActBody {
     step: Option<Whole>,
 }
 
-/// 201 with the episode (as `GET` shows it) and its `Location`.
+/// 201 with the episode (as `GET` shows it) and its `Location`. The
+/// episode runs on the active model, or on the canary for its share of
+/// new episodes, to its end.
 async fn episodes_create(
     State(app): State<AppState>,
     extract::Json(body): extract::Json<CreateBody>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let episode = app
-        .stored("start", app.store.start(body.budget, body.seed.map(|s| s.0)))
-        .await?;
+    let seed = body.seed.map(|s| s.0);
+    let episode = loop {
+        let catalog = app.catalog();
+        let draw = (app.store.fresh_seed() >> 11) as f64 / (1u64 << 53) as f64;
+        let served = catalog.for_new_episode(draw);
+        let episode = app.stored("start", app.store.start(body.budget, seed, served.key())).await?;
+        // A switch and a delete of the model between the choice and the
+        // start would leave the episode on a model gone: start it again.
+        if app.catalog().get(served.fingerprint()).is_some() {
+            break episode;
+        }
+        app.stored("end", app.store.end(episode.episode_id)).await?;
+    };
     let location = format!("/v1/episodes/{}", episode.episode_id);
     Ok((
         StatusCode::CREATED,
@@ -61,16 +75,29 @@ async fn episodes_act(
     id: EpisodeId,
     extract::Json(body): extract::Json<ActBody>,
 ) -> Result<Response, ApiError> {
-    let policy = &app.policy;
-    // A bad state is refused before it can touch the episode.
-    policy.check(&body.state, 0.0)?;
-    let decide = |stepper: &crate::policy::Stepper| stepper.decide(policy, &body.state, app.settings.mode);
+    let catalog = app.catalog();
+    // A bad state is refused before it can touch the episode, when every
+    // model takes the same states.
+    if catalog.state_dim().is_some() {
+        catalog.active().policy().check(&body.state, 0.0)?;
+    }
+    let mode = app.settings.mode;
+    // The episode's own model decides, whichever is active now.
+    let decide = |model: &str, stepper: &Stepper| {
+        let served = catalog.get(model).ok_or_else(|| StoreError::ModelMismatch {
+            episode: model.to_string(),
+            served: catalog.fingerprints(),
+        })?;
+        Ok(stepper.decide(served.policy(), &body.state, mode)?)
+    };
     let acted = app
         .stored("act", app.store.act(id, &body.state, body.step.map(|s| s.0), decide))
         .await?;
     // A retried step is the same decision again, not a new one.
-    if !acted.retry {
-        app.metrics.decided(&acted.decision);
+    if !acted.retry
+        && let Some(served) = catalog.get(&acted.model_version)
+    {
+        served.decided(&acted.decision);
     }
     Ok(extract::Json(DecisionAnswer::episode(id, &acted)).into_response())
 }

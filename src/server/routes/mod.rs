@@ -6,6 +6,7 @@
 //! that it cannot miss a route the server answers, nor list one it does not.
 
 mod act;
+mod admin;
 mod episodes;
 mod health;
 mod metrics;
@@ -52,6 +53,14 @@ impl Route {
             handler: routing::delete(handler),
         }
     }
+
+    fn put<H: Handler<T, AppState>, T: 'static>(path: &'static str, handler: H) -> Route {
+        Route {
+            method: "PUT",
+            path,
+            handler: routing::put(handler),
+        }
+    }
 }
 
 /// Every route of the server.
@@ -68,23 +77,32 @@ fn all() -> Vec<Route> {
     .collect()
 }
 
-/// Every route, with JSON answers for unknown paths and wrong methods.
+/// The v1 routes (no admin API).
 pub(crate) fn router() -> Router<AppState> {
-    let routes = all();
+    register(all(), super::paths::ROUTES)
+}
+
+/// The admin API's routes.
+pub(crate) fn admin_router() -> Router<AppState> {
+    register(admin::routes(), super::paths::ADMIN_ROUTES)
+}
+
+fn register(routes: Vec<Route>, table: &[(&str, &str)]) -> Router<AppState> {
     debug_assert!(
-        routes
-            .iter()
-            .map(|r| (r.method, r.path))
-            .eq(super::paths::ROUTES.iter().copied()),
+        routes.iter().map(|r| (r.method, r.path)).eq(table.iter().copied()),
         "the route table of server::paths differs from the routes registered"
     );
     // Two routes on one path (GET and DELETE an episode) merge into one.
     routes
         .into_iter()
         .fold(Router::new(), |router, r| router.route(r.path, r.handler))
-        // After the routes: it applies to the routes registered so far.
-        .method_not_allowed_fallback(method_not_allowed)
-        .fallback(not_found)
+}
+
+/// JSON answers for unknown paths and wrong methods, added once every
+/// route is in `router`.
+pub(crate) fn with_fallbacks(router: Router<AppState>) -> Router<AppState> {
+    // After the routes: it applies to the routes registered so far.
+    router.method_not_allowed_fallback(method_not_allowed).fallback(not_found)
 }
 
 async fn not_found(uri: Uri) -> ApiError {
@@ -103,5 +121,7 @@ mod tests {
     fn the_route_table_lists_every_route_registered() {
         let registered: Vec<(&str, &str)> = super::all().iter().map(|r| (r.method, r.path)).collect();
         assert_eq!(registered, crate::server::paths::ROUTES);
+        let admin: Vec<(&str, &str)> = super::admin::routes().iter().map(|r| (r.method, r.path)).collect();
+        assert_eq!(admin, crate::server::paths::ADMIN_ROUTES);
     }
 }

@@ -12,8 +12,9 @@ pub(super) fn routes() -> Vec<Route> {
     vec![Route::get("/v1/model", model_get)]
 }
 
-/// The description is rendered once at start: it never changes.
+/// The active model, and every model loaded: rendered once per change of
+/// the models.
 async fn model_get(State(app): State<AppState>) -> impl IntoResponse {
-    let body: Bytes = app.model_json.clone();
+    let body: Bytes = app.catalog().model_json().clone();
     ([(header::CONTENT_TYPE, "application/json")], body)
 }

@@ -2,10 +2,11 @@
 //! act's inputs for retries, and its lifetime.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 
 use super::StoreError;
-use crate::policy::{Decision, PolicyError, Stepper};
+use crate::policy::{Decision, Stepper};
 use crate::server::domain::EpisodeId;
 
 /// An episode as `GET /v1/episodes/{id}` shows it.
@@ -27,6 +28,43 @@ pub struct EpisodeView {
     pub floor: Option<f64>,
 }
 
+/// The model an episode runs on, as the store keeps it: its fingerprint
+/// and, in memory, the count of its live episodes (shared by every clone;
+/// a Redis store counts in Redis instead).
+#[derive(Debug, Clone)]
+pub struct ModelKey {
+    fingerprint: Arc<str>,
+    live: Arc<AtomicUsize>,
+}
+
+impl ModelKey {
+    /// The key of the model with this fingerprint, no episode counted yet.
+    pub fn new(fingerprint: &str) -> Self {
+        ModelKey {
+            fingerprint: fingerprint.into(),
+            live: Arc::new(AtomicUsize::new(0)),
+        }
+    }
+
+    /// The model's fingerprint (its `model_version`).
+    pub fn fingerprint(&self) -> &Arc<str> {
+        &self.fingerprint
+    }
+
+    /// Live episodes on this model in a memory store.
+    pub(super) fn live(&self) -> usize {
+        self.live.load(Ordering::Acquire)
+    }
+
+    pub(super) fn started(&self) {
+        self.live.fetch_add(1, Ordering::AcqRel);
+    }
+
+    pub(super) fn stopped(&self) {
+        self.live.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
 /// One act: the budget it was decided with, its step and the decision.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Acted {
@@ -37,25 +75,34 @@ pub struct Acted {
     pub decision: Decision,
     /// A retry of the last step: the same decision again, not a new one.
     pub retry: bool,
+    /// The fingerprint of the model the episode runs on (which decided).
+    pub model_version: Arc<str>,
 }
 
 impl Acted {
-    pub(super) fn advanced(before: Stepper, decision: Decision) -> Self {
+    pub(super) fn advanced(before: Stepper, decision: Decision, model_version: Arc<str>) -> Self {
         Acted {
             budget: before.budget(),
             step: before.step(),
             decision,
             retry: false,
+            model_version,
         }
     }
 
-    pub(super) fn retried(before: Stepper, decision: Decision) -> Self {
+    pub(super) fn retried(before: Stepper, decision: Decision, model_version: Arc<str>) -> Self {
         Acted {
             retry: true,
-            ..Acted::advanced(before, decision)
+            ..Acted::advanced(before, decision, model_version)
         }
     }
 }
+
+/// What decides an act: given the fingerprint of the episode's model and
+/// the step's stepper, the decision (a model the server has not loaded is
+/// [`StoreError::ModelMismatch`]; a failed decision changes nothing).
+pub trait Decide: Fn(&str, &Stepper) -> Result<Decision, StoreError> {}
+impl<F: Fn(&str, &Stepper) -> Result<Decision, StoreError>> Decide for F {}
 
 /// What an act on an episode does, whatever store keeps it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,7 +158,7 @@ struct Last {
 #[derive(Debug)]
 pub(super) struct Episode {
     stepper: Stepper,
-    model_version: Arc<str>,
+    model: ModelKey,
     created_at: SystemTime,
     /// When it was created and last used, by the monotonic clock: the
     /// wall-clock time of the last use is `created_at` plus their
@@ -126,10 +173,10 @@ pub(super) struct Episode {
 }
 
 impl Episode {
-    pub(super) fn new(stepper: Stepper, model_version: Arc<str>, now: Instant, wall: SystemTime) -> Self {
+    pub(super) fn new(stepper: Stepper, model: ModelKey, now: Instant, wall: SystemTime) -> Self {
         Episode {
             stepper,
-            model_version,
+            model,
             created_at: wall,
             created: now,
             last_used: now,
@@ -141,6 +188,11 @@ impl Episode {
 
     pub(super) fn expired(&self, now: Instant, ttl: Duration) -> bool {
         now.saturating_duration_since(self.last_used) > ttl
+    }
+
+    /// The model the episode runs on.
+    pub(super) fn model(&self) -> &ModelKey {
+        &self.model
     }
 
     pub(super) fn touch(&mut self, now: Instant) {
@@ -156,27 +208,25 @@ impl Episode {
 
     /// Acts at `state`: the next step, or (with `step`) a retry of the last
     /// one with the same state. `decide` makes the decision from the
-    /// stepper of that step.
-    pub(super) fn act<F>(
+    /// stepper of that step and the episode's model.
+    pub(super) fn act(
         &mut self,
         state: &[f64],
         step: Option<u64>,
         now: Instant,
-        decide: F,
-    ) -> Result<Acted, StoreError>
-    where
-        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
-    {
+        decide: impl Decide,
+    ) -> Result<Acted, StoreError> {
         let last = self.last.as_ref().map(|l| (&l.before, l.state.as_slice()));
+        let model = self.model.fingerprint.clone();
         match plan(&self.stepper, last, step, state)? {
             Plan::Retry(before) => {
-                let decision = decide(&before)?;
+                let decision = decide(&model, &before)?;
                 self.touch(now);
-                Ok(Acted::retried(before, decision))
+                Ok(Acted::retried(before, decision, model))
             }
             Plan::Advance => {
                 let before = self.stepper;
-                let decision = decide(&before)?;
+                let decision = decide(&model, &before)?;
                 self.stepper.advance(&decision);
                 // The last state's buffer is reused: no allocation per act.
                 let mut kept = self.last.take().map(|l| l.state).unwrap_or_default();
@@ -184,7 +234,7 @@ impl Episode {
                 kept.extend_from_slice(state);
                 self.last = Some(Last { before, state: kept });
                 self.touch(now);
-                Ok(Acted::advanced(before, decision))
+                Ok(Acted::advanced(before, decision, model))
             }
         }
     }
@@ -196,7 +246,7 @@ impl Episode {
             step: self.stepper.step(),
             ended: self.ended,
             seed: self.stepper.seed(),
-            model_version: self.model_version.clone(),
+            model_version: self.model.fingerprint.clone(),
             created_at: self.created_at,
             last_used_at: self
                 .created_at

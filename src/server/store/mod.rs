@@ -27,7 +27,7 @@ mod error;
 mod redis;
 
 pub use clock::{Clock, ManualClock, SystemClock};
-pub use episode::{Acted, EpisodeView};
+pub use episode::{Acted, Decide, EpisodeView, ModelKey};
 pub use error::StoreError;
 pub use redis::RedisStore;
 
@@ -40,7 +40,7 @@ use std::time::{Duration, Instant};
 use episode::Episode;
 
 use super::domain::{Budget, Entropy, EpisodeId};
-use crate::policy::{Decision, PolicyError, Stepper};
+use crate::policy::Stepper;
 
 const SHARDS: usize = 64;
 
@@ -88,17 +88,10 @@ pub enum Episodes {
 
 impl Episodes {
     /// Opens the store `spec` names; a Redis store must be reachable now.
-    pub async fn open(
-        spec: &StoreSpec,
-        config: StoreConfig,
-        model_version: &str,
-        clock: Arc<dyn Clock>,
-    ) -> Result<Self, StoreError> {
+    pub async fn open(spec: &StoreSpec, config: StoreConfig, clock: Arc<dyn Clock>) -> Result<Self, StoreError> {
         Ok(match spec {
-            StoreSpec::Memory => Episodes::Memory(EpisodeStore::with_clock(config, model_version, clock)),
-            StoreSpec::Redis { url, prefix } => {
-                Episodes::Redis(Box::new(RedisStore::connect(url, prefix, config, model_version).await?))
-            }
+            StoreSpec::Memory => Episodes::Memory(EpisodeStore::with_clock(config, clock)),
+            StoreSpec::Redis { url, prefix } => Episodes::Redis(Box::new(RedisStore::connect(url, prefix, config).await?)),
         })
     }
 
@@ -142,21 +135,26 @@ impl Episodes {
         }
     }
 
-    /// Starts an episode with `budget`, and `seed` or a fresh one.
-    pub async fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, StoreError> {
+    /// Live episodes on `model` (with Redis, every replica's).
+    pub async fn live_on(&self, model: &ModelKey) -> Result<usize, StoreError> {
         match self {
-            Episodes::Memory(s) => s.start(budget, seed),
-            Episodes::Redis(s) => s.start(budget, seed).await,
+            Episodes::Memory(_) => Ok(model.live()),
+            Episodes::Redis(s) => s.live_on(model.fingerprint()).await,
+        }
+    }
+
+    /// Starts an episode on `model` with `budget`, and `seed` or a fresh one.
+    pub async fn start(&self, budget: Budget, seed: Option<u64>, model: &ModelKey) -> Result<EpisodeView, StoreError> {
+        match self {
+            Episodes::Memory(s) => s.start(budget, seed, model),
+            Episodes::Redis(s) => s.start(budget, seed, model.fingerprint()).await,
         }
     }
 
     /// Acts on episode `id` at `state` (see [`EpisodeStore::act`]); with
     /// Redis, `decide` may be asked again when an act on another replica
     /// moved the episode on first.
-    pub async fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, StoreError>
-    where
-        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
-    {
+    pub async fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
         match self {
             Episodes::Memory(s) => s.act(id, state, step, decide),
             Episodes::Redis(s) => s.act(id, state, step, decide).await,
@@ -235,7 +233,6 @@ pub struct EpisodeStore {
     live: AtomicUsize,
     ended: AtomicUsize,
     config: StoreConfig,
-    model_version: Arc<str>,
     entropy: Entropy,
     clock: Arc<dyn Clock>,
     last_sweep: Mutex<Instant>,
@@ -256,19 +253,18 @@ fn try_lock<T>(m: &Mutex<T>) -> Option<MutexGuard<'_, T>> {
 }
 
 impl EpisodeStore {
-    /// An empty store whose episodes run on the model `model_version`.
-    pub fn new(config: StoreConfig, model_version: &str) -> Self {
-        Self::with_clock(config, model_version, Arc::new(SystemClock))
+    /// An empty store.
+    pub fn new(config: StoreConfig) -> Self {
+        Self::with_clock(config, Arc::new(SystemClock))
     }
 
     /// The same, with expiry and times by `clock`.
-    pub fn with_clock(config: StoreConfig, model_version: &str, clock: Arc<dyn Clock>) -> Self {
+    pub fn with_clock(config: StoreConfig, clock: Arc<dyn Clock>) -> Self {
         EpisodeStore {
             shards: (0..SHARDS).map(|_| Mutex::new(HashMap::default())).collect(),
             live: AtomicUsize::new(0),
             ended: AtomicUsize::new(0),
             config,
-            model_version: model_version.into(),
             entropy: Entropy::from_os(),
             last_sweep: Mutex::new(clock.now()),
             clock,
@@ -290,13 +286,14 @@ impl EpisodeStore {
         self.entropy.rng().next_u64()
     }
 
-    /// Starts an episode with `budget`, and `seed` or a fresh one.
-    pub fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, StoreError> {
+    /// Starts an episode on `model` with `budget`, and `seed` or a fresh one.
+    pub fn start(&self, budget: Budget, seed: Option<u64>, model: &ModelKey) -> Result<EpisodeView, StoreError> {
         self.reserve()?;
+        model.started();
         let mut rng = self.entropy.rng();
         let seed = seed.unwrap_or_else(|| rng.next_u64());
         let stepper = Stepper::new(budget.get(), seed);
-        let episode = Episode::new(stepper, self.model_version.clone(), self.clock.now(), self.clock.wall());
+        let episode = Episode::new(stepper, model.clone(), self.clock.now(), self.clock.wall());
         loop {
             let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));
             let mut shard = lock(&self.shards[id.shard(SHARDS)]);
@@ -313,10 +310,7 @@ impl EpisodeStore {
     /// act must be the next step, or a retry of the last one with the same
     /// state, which `decide` is asked again with the same stepper (the
     /// answer has `retry` set) and which changes nothing.
-    pub fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, StoreError>
-    where
-        F: FnOnce(&Stepper) -> Result<Decision, PolicyError>,
-    {
+    pub fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
         self.with_episode(id, |ep, now| {
             if ep.ended {
                 return Err(StoreError::EpisodeEnded(id));
@@ -338,6 +332,7 @@ impl EpisodeStore {
             }
             ep.end(now);
             self.live.fetch_sub(1, Ordering::AcqRel);
+            ep.model().stopped();
             let max = self.config.max_episodes;
             if self
                 .ended
@@ -424,8 +419,12 @@ impl EpisodeStore {
     /// under its lock, and only if not gone yet).
     fn retire(&self, ep: &mut Episode) {
         ep.gone = true;
-        let counter = if ep.ended { &self.ended } else { &self.live };
-        counter.fetch_sub(1, Ordering::AcqRel);
+        if ep.ended {
+            self.ended.fetch_sub(1, Ordering::AcqRel);
+        } else {
+            self.live.fetch_sub(1, Ordering::AcqRel);
+            ep.model().stopped();
+        }
     }
 }
 

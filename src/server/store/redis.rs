@@ -8,6 +8,7 @@
 //! | `P:ep:{id}` | hash | `e`: the episode (postcard [`Record`]), `s`: its next step, `x`: `1` once ended |
 //! | `P:live` | sorted set | the live episodes' ids, scored by when they expire (ms) |
 //! | `P:ended` | sorted set | the ended episodes kept (at most `--max-episodes`), scored likewise |
+//! | `P:models:{fingerprint}:live` | sorted set | the live episodes on one model, scored likewise |
 //!
 //! Every write is one Lua script, atomic in Redis: creating checks the
 //! live-episode cap; an act is a compare-and-set on the step (the record is
@@ -25,9 +26,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use redis::aio::ConnectionManager;
 use serde::{Deserialize, Serialize};
 
-use super::episode::{Acted, EpisodeView, Plan, plan};
+use super::episode::{Acted, Decide, EpisodeView, Plan, plan};
 use super::{StoreConfig, StoreError};
-use crate::policy::{Decision, PolicyError, Stepper, VariantId};
+use crate::policy::{Decision, Stepper, VariantId};
 use crate::server::domain::{Budget, Entropy, EpisodeId};
 
 /// How long a store call may take before it counts as Redis being away.
@@ -45,8 +46,9 @@ const LOCK_STRIPES: usize = 1024;
 /// one, so it is never trusted beyond a hint.
 const CACHED: usize = 1 << 16;
 
-/// Creates an episode: `KEYS` episode, live set; `ARGV` record, ttl ms,
-/// max live, id. Returns 1, 0 (the cap is reached) or -1 (the id exists).
+/// Creates an episode: `KEYS` episode, live set, the model's live set;
+/// `ARGV` record, ttl ms, max live, id. Returns 1, 0 (the cap is reached)
+/// or -1 (the id exists).
 const CREATE: &str = r"
 local t = redis.call('TIME')
 local now = t[1] * 1000 + math.floor(t[2] / 1000)
@@ -56,10 +58,12 @@ if redis.call('EXISTS', KEYS[1]) == 1 then return -1 end
 redis.call('HSET', KEYS[1], 'e', ARGV[1], 's', '0', 'x', '0')
 redis.call('PEXPIRE', KEYS[1], ARGV[2])
 redis.call('ZADD', KEYS[2], now + tonumber(ARGV[2]), ARGV[4])
+redis.call('ZADD', KEYS[3], now + tonumber(ARGV[2]), ARGV[4])
 return 1
 ";
 
-/// An act's compare-and-set: `KEYS` episode, live set; `ARGV` the step the
+/// An act's compare-and-set: `KEYS` episode, live set, the model's live
+/// set; `ARGV` the step the
 /// decision was made at, the new record, the new step, ttl ms, id.
 /// Returns {1} (written), {0} (gone), {2} (ended), {3, record} (another
 /// act moved the episode on first: its record), each with a second element
@@ -72,13 +76,16 @@ if cur[2] == '1' then return {2, false} end
 if cur[1] ~= ARGV[1] then return {3, redis.call('HGET', KEYS[1], 'e')} end
 redis.call('HSET', KEYS[1], 'e', ARGV[2], 's', ARGV[3])
 redis.call('PEXPIRE', KEYS[1], ARGV[4])
-redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[4]), ARGV[5])
+local expires = t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[4])
+redis.call('ZADD', KEYS[2], expires, ARGV[5])
+redis.call('ZADD', KEYS[3], expires, ARGV[5])
 return {1, false}
 ";
 
 /// A use that changes nothing (a retry of the last step): the TTL
 /// refreshed, if the episode is still at the step the retry was decided
-/// for. `KEYS` episode, live set; `ARGV` ttl ms, id, the episode's next
+/// for. `KEYS` episode, live set, the model's live set; `ARGV` ttl ms, id,
+/// the episode's next
 /// step. Returns as [`ACT`] does.
 const TOUCH: &str = r"
 local t = redis.call('TIME')
@@ -87,11 +94,14 @@ if not cur[1] then return {0, false} end
 if cur[2] == '1' then return {2, false} end
 if cur[1] ~= ARGV[3] then return {3, redis.call('HGET', KEYS[1], 'e')} end
 redis.call('PEXPIRE', KEYS[1], ARGV[1])
-redis.call('ZADD', KEYS[2], t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1]), ARGV[2])
+local expires = t[1] * 1000 + math.floor(t[2] / 1000) + tonumber(ARGV[1])
+redis.call('ZADD', KEYS[2], expires, ARGV[2])
+redis.call('ZADD', KEYS[3], expires, ARGV[2])
 return {1, false}
 ";
 
-/// Ends an episode: `KEYS` episode, live set, ended set; `ARGV` ttl ms,
+/// Ends an episode: `KEYS` episode, live set, ended set, the model's live
+/// set; `ARGV` ttl ms,
 /// id, max ended. Returns 1, 0 (gone) or 2 (already ended). As in memory,
 /// at most `max ended` ended episodes are kept (until their TTL, answering
 /// 409); past it an ended episode is forgotten at once (404).
@@ -102,6 +112,7 @@ local x = redis.call('HGET', KEYS[1], 'x')
 if not x then return 0 end
 if x == '1' then return 2 end
 redis.call('ZREM', KEYS[2], ARGV[2])
+redis.call('ZREM', KEYS[4], ARGV[2])
 redis.call('ZREMRANGEBYSCORE', KEYS[3], '-inf', now)
 if redis.call('ZCARD', KEYS[3]) >= tonumber(ARGV[3]) then
   redis.call('DEL', KEYS[1])
@@ -113,7 +124,8 @@ redis.call('ZADD', KEYS[3], now + tonumber(ARGV[1]), ARGV[2])
 return 1
 ";
 
-/// Live episodes: `KEYS` live set. Drops the expired, counts the rest.
+/// Live episodes: `KEYS` a live set (all, or one model's). Drops the
+/// expired, counts the rest.
 const LIVE: &str = r"
 local t = redis.call('TIME')
 redis.call('ZREMRANGEBYSCORE', KEYS[1], '-inf', t[1] * 1000 + math.floor(t[2] / 1000))
@@ -214,7 +226,6 @@ pub struct RedisStore {
     conn: ConnectionManager,
     prefix: String,
     config: StoreConfig,
-    model_version: Arc<str>,
     entropy: Entropy,
     /// Held by an act for its read, decision and compare-and-set; each
     /// stripe also keeps the records of its episodes ([`CACHED`]).
@@ -231,7 +242,6 @@ impl std::fmt::Debug for RedisStore {
         f.debug_struct("RedisStore")
             .field("prefix", &self.prefix)
             .field("config", &self.config)
-            .field("model_version", &self.model_version)
             .finish_non_exhaustive()
     }
 }
@@ -244,12 +254,7 @@ impl RedisStore {
     /// Connects to the Redis at `url` (`redis://HOST:PORT[/DB]`); keys start
     /// with `prefix:`. Fails when Redis cannot be reached now; once
     /// connected, the connection is re-made by itself whenever it drops.
-    pub async fn connect(
-        url: &str,
-        prefix: &str,
-        config: StoreConfig,
-        model_version: &str,
-    ) -> Result<Self, StoreError> {
+    pub async fn connect(url: &str, prefix: &str, config: StoreConfig) -> Result<Self, StoreError> {
         let client = redis::Client::open(url).map_err(|e| StoreError::Unavailable(format!("{url}: {e}")))?;
         let conn = tokio::time::timeout(CALL_TIMEOUT, client.get_connection_manager())
             .await
@@ -259,7 +264,6 @@ impl RedisStore {
             conn,
             prefix: prefix.to_string(),
             config,
-            model_version: model_version.into(),
             entropy: Entropy::from_os(),
             stripes: (0..LOCK_STRIPES)
                 .map(|_| tokio::sync::Mutex::new(HashMap::new()))
@@ -287,6 +291,10 @@ impl RedisStore {
 
     fn ended_key(&self) -> String {
         format!("{}:ended", self.prefix)
+    }
+
+    fn model_live_key(&self, model: &str) -> String {
+        format!("{}:models:{model}:live", self.prefix)
     }
 
     fn ttl_ms(&self) -> u64 {
@@ -333,21 +341,30 @@ impl RedisStore {
 
     /// Live episodes (of this prefix, every replica's).
     pub async fn live(&self) -> Result<usize, StoreError> {
-        let key = self.live_key();
+        self.count(self.live_key()).await
+    }
+
+    /// Live episodes on the model `fingerprint` (every replica's).
+    pub async fn live_on(&self, fingerprint: &str) -> Result<usize, StoreError> {
+        self.count(self.model_live_key(fingerprint)).await
+    }
+
+    async fn count(&self, key: String) -> Result<usize, StoreError> {
         let n: u64 = self
             .call("live", async |c| self.live.key(&key).invoke_async(c).await)
             .await?;
         Ok(usize::try_from(n).unwrap_or(usize::MAX))
     }
 
-    /// Starts an episode with `budget`, and `seed` or a fresh one.
-    pub async fn start(&self, budget: Budget, seed: Option<u64>) -> Result<EpisodeView, StoreError> {
+    /// Starts an episode on the model `fingerprint` with `budget`, and
+    /// `seed` or a fresh one.
+    pub async fn start(&self, budget: Budget, seed: Option<u64>, fingerprint: &str) -> Result<EpisodeView, StoreError> {
         let mut rng = self.entropy.rng();
         let seed = seed.unwrap_or_else(|| rng.next_u64());
         let now = now_ms();
         let record = Record {
             version: RECORD_VERSION,
-            model_version: self.model_version.to_string(),
+            model_version: fingerprint.to_string(),
             seed,
             step: 0,
             budget: budget.get(),
@@ -359,6 +376,7 @@ impl RedisStore {
         };
         let blob = postcard::to_stdvec(&record).map_err(|e| StoreError::Corrupt(e.to_string()))?;
         let (ttl, live, max) = (self.ttl_ms(), self.live_key(), self.config.max_episodes);
+        let model_live = self.model_live_key(fingerprint);
         loop {
             let id = EpisodeId::from_bits((u128::from(rng.next_u64()) << 64) | u128::from(rng.next_u64()));
             let key = self.key(id);
@@ -367,6 +385,7 @@ impl RedisStore {
                     self.create
                         .key(&key)
                         .key(&live)
+                        .key(&model_live)
                         .arg(&blob)
                         .arg(ttl)
                         .arg(max)
@@ -412,10 +431,7 @@ impl RedisStore {
     /// Acts on episode `id` at `state`, as [`super::EpisodeStore::act`]
     /// does; a race lost to an act on another replica is decided again from
     /// the episode as that act left it.
-    pub async fn act<F>(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: F) -> Result<Acted, StoreError>
-    where
-        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
-    {
+    pub async fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
         let mut cached = self.stripes[id.shard(LOCK_STRIPES)].lock().await;
         let result = self.act_on(id, state, step, &decide, cached.remove(&id)).await;
         if let Ok((_, record)) = &result {
@@ -430,17 +446,14 @@ impl RedisStore {
     /// An act from `known` (a record of the episode this replica saw, maybe
     /// stale) or, without one, from the record read now; the act and the
     /// record as it left it.
-    async fn act_on<F>(
+    async fn act_on(
         &self,
         id: EpisodeId,
         state: &[f64],
         step: Option<u64>,
-        decide: &F,
+        decide: &impl Decide,
         known: Option<Record>,
-    ) -> Result<(Acted, Record), StoreError>
-    where
-        F: Fn(&Stepper) -> Result<Decision, PolicyError>,
-    {
+    ) -> Result<(Acted, Record), StoreError> {
         // A conflict found on a record from the cache is checked on the
         // record read now: the cache may be behind.
         let mut fresh = known.is_none();
@@ -450,12 +463,9 @@ impl RedisStore {
         };
         let (key, live, ttl) = (self.key(id), self.live_key(), self.ttl_ms());
         for _ in 0..MAX_RACES {
-            if *record.model_version != *self.model_version {
-                return Err(StoreError::ModelMismatch {
-                    episode: record.model_version,
-                    served: self.model_version.to_string(),
-                });
-            }
+            // An episode never changes model: a race's record has the same.
+            let model: Arc<str> = record.model_version.as_str().into();
+            let model_live = self.model_live_key(&model);
             let stepper = record.stepper();
             let last = record.last();
             let mut invocation;
@@ -469,31 +479,32 @@ impl RedisStore {
                 // A decision that fails on a cached record is asked again
                 // on the record read now (the cache may be behind).
                 Plan::Retry(before) => {
-                    let decision = match decide(&before) {
+                    let decision = match decide(&model, &before) {
                         Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
                         d => d?,
                     };
-                    let acted = Acted::retried(before, decision);
+                    let acted = Acted::retried(before, decision, model.clone());
                     invocation = self.touch.prepare_invoke();
                     invocation
                         .key(&key)
                         .key(&live)
+                        .key(&model_live)
                         .arg(ttl)
                         .arg(id.to_string())
                         .arg(stepper.step());
                     (acted, None)
                 }
                 Plan::Advance => {
-                    let decision = match decide(&stepper) {
+                    let decision = match decide(&model, &stepper) {
                         Err(_) if !fresh => return Box::pin(self.act_on(id, state, step, decide, None)).await,
                         d => d?,
                     };
                     let next = record.advanced(&stepper, &decision, state, now_ms());
                     let blob = postcard::to_stdvec(&next).map_err(|e| StoreError::Corrupt(e.to_string()))?;
                     invocation = self.act.prepare_invoke();
-                    invocation.key(&key).key(&live).arg(stepper.step()).arg(blob);
-                    invocation.arg(next.step).arg(ttl).arg(id.to_string());
-                    (Acted::advanced(stepper, decision), Some(next))
+                    invocation.key(&key).key(&live).key(&model_live);
+                    invocation.arg(stepper.step()).arg(blob).arg(next.step).arg(ttl).arg(id.to_string());
+                    (Acted::advanced(stepper, decision, model.clone()), Some(next))
                 }
             };
             let what = if next.is_some() { "act" } else { "touch" };
@@ -517,6 +528,21 @@ impl RedisStore {
 
     /// Ends episode `id`.
     pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
+        // The model's live set is named by the record (this replica's copy,
+        // else Redis's): an episode never changes model.
+        let cached = self.stripes[id.shard(LOCK_STRIPES)]
+            .lock()
+            .await
+            .get(&id)
+            .map(|r| r.model_version.clone());
+        let model = match cached {
+            Some(model) => model,
+            None => match self.read(id).await? {
+                (_, true) => return Err(StoreError::EpisodeEnded(id)),
+                (record, false) => record.model_version,
+            },
+        };
+        let model_live = self.model_live_key(&model);
         let (key, live, ended, ttl) = (self.key(id), self.live_key(), self.ended_key(), self.ttl_ms());
         let max = self.config.max_episodes;
         let code: i64 = self
@@ -526,6 +552,7 @@ impl RedisStore {
                     .key(&key)
                     .key(&live)
                     .key(&ended)
+                    .key(&model_live)
                     .arg(ttl)
                     .arg(id.to_string())
                     .arg(max);

@@ -18,13 +18,13 @@ fn store(ttl: Duration, max: usize) -> (EpisodeStore, Arc<ManualClock>) {
         sweep_every: Duration::from_millis(1),
     };
     let clock = Arc::new(ManualClock::default());
-    (EpisodeStore::with_clock(config, "v1", clock.clone()), clock)
+    (EpisodeStore::with_clock(config, clock.clone()), clock)
 }
 
 /// A decision passing on 90% of the budget; its action is the step mod 3.
-fn halve(stepper: &Stepper) -> Result<Decision, PolicyError> {
+fn halve(_model: &str, stepper: &Stepper) -> Result<crate::policy::Decision, StoreError> {
     let budget = stepper.budget();
-    Ok(Decision {
+    Ok(crate::policy::Decision {
         action: (stepper.step() % 3) as usize,
         action_name: "a".into(),
         probabilities: vec![1.0],
@@ -47,16 +47,19 @@ fn budget(b: f64) -> Budget {
 #[test]
 fn idle_episodes_expire_lazily_and_by_sweep() {
     let (s, clock) = store(Duration::from_secs(20), 2);
-    let a = s.start(budget(1.0), None).unwrap().episode_id;
-    let b = s.start(budget(1.0), None).unwrap().episode_id;
+    let m = ModelKey::new("v1");
+    let a = s.start(budget(1.0), None, &m).unwrap().episode_id;
+    let b = s.start(budget(1.0), None, &m).unwrap().episode_id;
+    assert_eq!(m.live(), 2);
     s.end(b).unwrap();
+    assert_eq!(m.live(), 1, "an ended episode no longer counts on its model");
     // At the TTL an episode is still there; just past it, it is gone.
     clock.advance(Duration::from_secs(20));
     assert!(s.get(a).is_ok());
     assert_eq!(s.sweep(), 0);
     clock.advance(Duration::from_millis(1));
     assert_eq!(s.get(a).unwrap_err(), StoreError::UnknownEpisode(a));
-    assert_eq!(s.live(), 0);
+    assert_eq!((s.live(), m.live()), (0, 0));
     assert_eq!(s.sweep(), 1); // the ended one
     assert_eq!(s.get(b).unwrap_err(), StoreError::UnknownEpisode(b));
 }
@@ -64,7 +67,7 @@ fn idle_episodes_expire_lazily_and_by_sweep() {
 #[test]
 fn using_an_episode_keeps_it_alive_and_reading_does_not() {
     let (s, clock) = store(Duration::from_secs(20), 2);
-    let id = s.start(budget(1.0), None).unwrap().episode_id;
+    let id = s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap().episode_id;
     let created = s.get(id).unwrap().created_at;
     clock.advance(Duration::from_secs(15));
     s.act(id, &[0.0], None, halve).unwrap();
@@ -79,8 +82,8 @@ fn using_an_episode_keeps_it_alive_and_reading_does_not() {
 #[test]
 fn a_full_store_sweeps_before_refusing() {
     let (s, clock) = store(Duration::from_secs(20), 1);
-    s.start(budget(1.0), None).unwrap();
-    assert_eq!(s.start(budget(1.0), None).unwrap_err(), StoreError::TooManyEpisodes(1));
+    s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap();
+    assert_eq!(s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap_err(), StoreError::TooManyEpisodes(1));
     clock.advance(Duration::from_secs(21));
-    s.start(budget(1.0), None).unwrap();
+    s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap();
 }
