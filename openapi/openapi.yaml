@@ -30,10 +30,22 @@ info:
     | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
     | `invalid_value` | 422 | valid JSON, invalid values: a missing, unknown or mistyped field, a negative or non-finite budget, a state of the wrong length | `{"field", "path"}` |
     | `internal` | 500 | a bug (the cause is logged, not returned) | `{}` |
-    | `model_mismatch` | 409 | the episode was started on a model this server does not serve (replicas with other models behind one balancer) | `{"episode_model", "served_model"}` |
+    | `model_mismatch` | 409 | the episode was started on a model this server has not loaded (replicas with other models behind one balancer) | `{"episode_model", "served_model", "loaded_models"}` |
+    | `unauthorized` | 401 | an admin route without `Authorization: Bearer TOKEN` (with `WWW-Authenticate: Bearer`) | `{}` |
+    | `forbidden` | 403 | an admin route with another token | `{}` |
+    | `unknown_model` | 404 | an admin route naming a model that is not loaded | `{"fingerprint"}` |
+    | `model_in_use` | 409 | deleting the active model, the canary, or a model with live episodes | `{"fingerprint", "live_episodes"}` |
+    | `invalid_model` | 422 | an uploaded model file that does not load (the loader's message) | `{}` |
     | `too_many_episodes` | 503 | `--max-episodes` live episodes already | `{"max_episodes"}` |
     | `overloaded` | 503 | `--concurrency` requests in flight already | `{}` |
     | `store_unavailable` | 503 | the episode store (Redis) cannot be reached; retry after `Retry-After` seconds | `{"retry_after_seconds"}` |
+
+    A server may hold several models, keyed by fingerprint: new episodes
+    (and stateless acts without `model`) go to the active one, or to a
+    canary for its share of new episodes; every episode is decided to its
+    end by the model it started on (`model_version`). The admin routes
+    (`/v1/admin/...`) exist only when the server has an admin token
+    (`--admin-token`), and require it as a bearer token.
 
     Every answer carries an `x-request-id` header: the request's own if it
     had one, else a fresh UUID. `GET` routes also answer `HEAD`.
@@ -50,6 +62,8 @@ tags:
     description: Episodes whose budget chain the server keeps.
   - name: decisions
     description: One decision, no episode.
+  - name: admin
+    description: The models of a running server (only with `--admin-token`).
 
 paths:
   /health:
@@ -176,6 +190,16 @@ paths:
                 gamma_c: 1.0
                 lambda: 0.0
                 mode: fitted
+                models:
+                  - fingerprint: 82cf3ec0e1fd70f5
+                    active: true
+                    share: 1.0
+                    algorithm: bftq
+                    state_dim: 2
+                    actions: [move_right, move_bottom, dont_move]
+                    loaded_at: "2026-12-12T05:37:47.864Z"
+                    source: embedded
+                    retiring: false
                 training:
                   bftq_version: 0.1.0
                   iterations: 15
@@ -324,6 +348,7 @@ paths:
                 budget_clamped: false
                 budget_used: 0.3
                 mode: fitted
+                model_version: 82cf3ec0e1fd70f5
         "400":
           $ref: "#/components/responses/MalformedJson"
         "404":
@@ -448,6 +473,7 @@ paths:
                 budget_clamped: false
                 budget_used: 0.3
                 mode: fitted
+                model_version: 82cf3ec0e1fd70f5
         "400":
           $ref: "#/components/responses/MalformedJson"
         "408":
@@ -461,8 +487,241 @@ paths:
         "503":
           $ref: "#/components/responses/Overloaded"
 
+  /v1/admin/models:
+    get:
+      operationId: admin_models_list
+      tags: [admin]
+      summary: The models loaded, with their live episodes.
+      security:
+        - adminToken: []
+      parameters:
+        - $ref: "#/components/parameters/RequestId"
+      responses:
+        "200":
+          description: The active model, the canary, and every model loaded.
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/AdminModels"
+              example:
+                active: 82cf3ec0e1fd70f5
+                canary:
+                  fingerprint: 3f93e4dc91a46349
+                  share: 0.1
+                models:
+                  - fingerprint: 82cf3ec0e1fd70f5
+                    active: true
+                    share: 0.9
+                    algorithm: bftq
+                    state_dim: 2
+                    actions: [move_right, move_bottom, dont_move]
+                    loaded_at: "2026-12-12T05:37:47.864Z"
+                    source: file
+                    path: models/a.bftq
+                    retiring: false
+                    live_episodes: 120
+                  - fingerprint: 3f93e4dc91a46349
+                    active: false
+                    share: 0.1
+                    algorithm: bftq
+                    state_dim: 2
+                    actions: [move_right, move_bottom, dont_move]
+                    loaded_at: "2026-12-12T06:01:12.501Z"
+                    source: upload
+                    retiring: false
+                    live_episodes: 14
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "403":
+          $ref: "#/components/responses/Forbidden"
+        "408":
+          $ref: "#/components/responses/Timeout"
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/StoreBusy"
+    post:
+      operationId: admin_models_upload
+      tags: [admin]
+      summary: Load a model file.
+      description: |
+        The body is the model file's bytes (what `bftq train` writes),
+        streamed to a temporary file (at most `--admin-body-limit` bytes),
+        then checked completely, as `bftq serve --model` checks a file,
+        before anything changes. 201 when loaded, 200 when a model with its
+        fingerprint is loaded already. The model is served from memory: a
+        restart forgets it unless its file is given again.
+      security:
+        - adminToken: []
+      parameters:
+        - $ref: "#/components/parameters/RequestId"
+      requestBody:
+        required: true
+        content:
+          application/octet-stream:
+            schema:
+              type: string
+              format: binary
+      responses:
+        "200":
+          description: A model with this fingerprint was loaded already; nothing changed.
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/UploadedModel"
+              example:
+                fingerprint: 3f93e4dc91a46349
+                active: false
+                share: 0.0
+                algorithm: bftq
+                state_dim: 2
+                actions: [move_right, move_bottom, dont_move]
+                loaded_at: "2026-12-12T06:01:12.501Z"
+                source: upload
+                retiring: false
+                created: false
+                bytes: 10485952
+        "201":
+          description: "The model is loaded (not active: `PUT /v1/admin/active` makes it so)."
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/UploadedModel"
+              example:
+                fingerprint: 3f93e4dc91a46349
+                active: false
+                share: 0.0
+                algorithm: bftq
+                state_dim: 2
+                actions: [move_right, move_bottom, dont_move]
+                loaded_at: "2026-12-12T06:01:12.501Z"
+                source: upload
+                retiring: false
+                created: true
+                bytes: 10485952
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "403":
+          $ref: "#/components/responses/Forbidden"
+        "408":
+          $ref: "#/components/responses/Timeout"
+        "413":
+          $ref: "#/components/responses/PayloadTooLarge"
+        "422":
+          $ref: "#/components/responses/InvalidModel"
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/Overloaded"
+
+  /v1/admin/models/{fingerprint}:
+    delete:
+      operationId: admin_models_delete
+      tags: [admin]
+      summary: Drop a model.
+      description: Refused while the model is active, the canary, or has live episodes (with Redis, any replica's).
+      security:
+        - adminToken: []
+      parameters:
+        - $ref: "#/components/parameters/ModelFingerprint"
+        - $ref: "#/components/parameters/RequestId"
+      responses:
+        "204":
+          description: The model is dropped.
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "403":
+          $ref: "#/components/responses/Forbidden"
+        "404":
+          $ref: "#/components/responses/UnknownModel"
+        "408":
+          $ref: "#/components/responses/Timeout"
+        "409":
+          $ref: "#/components/responses/ModelInUse"
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/StoreBusy"
+
+  /v1/admin/active:
+    put:
+      operationId: admin_active_put
+      tags: [admin]
+      summary: Choose the model of new episodes, and a canary.
+      description: |
+        New episodes go to `fingerprint`, or to the canary for its `share`
+        of new episodes (not of requests); stateless acts without `model`
+        go to `fingerprint`. Without `canary`, there is none. Live episodes
+        stay on the models they started on.
+      security:
+        - adminToken: []
+      parameters:
+        - $ref: "#/components/parameters/RequestId"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/ActiveRequest"
+            example:
+              fingerprint: 82cf3ec0e1fd70f5
+      responses:
+        "200":
+          description: The models new episodes go to from now on.
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/ActiveAnswer"
+              example:
+                active: 82cf3ec0e1fd70f5
+                canary: null
+        "400":
+          $ref: "#/components/responses/MalformedJson"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "403":
+          $ref: "#/components/responses/Forbidden"
+        "408":
+          $ref: "#/components/responses/Timeout"
+        "413":
+          $ref: "#/components/responses/PayloadTooLarge"
+        "422":
+          $ref: "#/components/responses/InvalidValue"
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/Overloaded"
+
 components:
+  securitySchemes:
+    adminToken:
+      type: http
+      scheme: bearer
+      description: The server's `--admin-token` (or `BFTQ_ADMIN_TOKEN`).
   parameters:
+    ModelFingerprint:
+      name: fingerprint
+      in: path
+      required: true
+      description: The model's fingerprint.
+      schema:
+        type: string
+      example: 82cf3ec0e1fd70f5
     EpisodeId:
       name: id
       in: path
@@ -669,6 +928,84 @@ components:
               code: internal
               message: internal server error
               details: {}
+    Unauthorized:
+      description: "No `Authorization: Bearer TOKEN` header (`unauthorized`)."
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+        WWW-Authenticate:
+          description: "`Bearer`"
+          required: true
+          schema:
+            type: string
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/UnauthorizedError"
+          example:
+            error:
+              code: unauthorized
+              message: "the admin API needs the header Authorization: Bearer TOKEN"
+              details: {}
+    Forbidden:
+      description: Another token than the server's (`forbidden`).
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/ForbiddenError"
+          example:
+            error:
+              code: forbidden
+              message: wrong admin token
+              details: {}
+    UnknownModel:
+      description: No model with this fingerprint is loaded (`unknown_model`).
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/UnknownModelError"
+          example:
+            error:
+              code: unknown_model
+              message: no model 0123456789abcdef is loaded
+              details:
+                fingerprint: 0123456789abcdef
+    ModelInUse:
+      description: The model is active, the canary, or has live episodes (`model_in_use`).
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/ModelInUseError"
+          example:
+            error:
+              code: model_in_use
+              message: "model 82cf3ec0e1fd70f5 has 12 live episodes: they end on it"
+              details:
+                fingerprint: 82cf3ec0e1fd70f5
+                live_episodes: 12
+    InvalidModel:
+      description: The uploaded file is not a model this server can load (`invalid_model`); nothing changed.
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/InvalidModelError"
+          example:
+            error:
+              code: invalid_model
+              message: "the model file was refused: the uploaded model: not a bftq model file (bad magic bytes)"
+              details: {}
     Overloaded:
       description: "`--concurrency` requests are in flight already (`overloaded`): retry later."
       headers:
@@ -842,6 +1179,11 @@ components:
             - type: number
               minimum: 0
             - type: "null"
+        model:
+          description: The fingerprint of a loaded model (`models` of `GET /v1/model`); without one (or null), the active model. Any other is a 422 naming `model`.
+          oneOf:
+            - type: string
+            - type: "null"
       examples:
         - state: [0.0, 0.0]
           budget: 0.3
@@ -953,7 +1295,7 @@ components:
       type: object
       allOf:
         - $ref: "#/components/schemas/Decision"
-      required: [budget, seed]
+      required: [budget, seed, model_version]
       properties:
         budget:
           description: The budget asked for (before clamping).
@@ -961,13 +1303,16 @@ components:
           minimum: 0
         seed:
           $ref: "#/components/schemas/Seed"
+        model_version:
+          description: The fingerprint of the model that decided.
+          $ref: "#/components/schemas/Fingerprint"
       unevaluatedProperties: false
     EpisodeDecision:
       description: A decision of an episode's step, with the budget it was made with.
       type: object
       allOf:
         - $ref: "#/components/schemas/Decision"
-      required: [episode_id, budget, step]
+      required: [episode_id, budget, step, model_version]
       properties:
         episode_id:
           $ref: "#/components/schemas/EpisodeId"
@@ -978,6 +1323,9 @@ components:
         step:
           description: This act's step, 0-based.
           $ref: "#/components/schemas/Count"
+        model_version:
+          description: The fingerprint of the episode's model, which decided (the model it started on).
+          $ref: "#/components/schemas/Fingerprint"
       unevaluatedProperties: false
 
     ModelInfo:
@@ -994,6 +1342,7 @@ components:
         - gamma_c
         - lambda
         - mode
+        - models
         - training
       additionalProperties: false
       properties:
@@ -1046,8 +1395,127 @@ components:
         mode:
           description: The execution mode of every decision of this server (`--mode`).
           enum: [fitted, hull]
+        models:
+          description: Every model loaded; the fields above describe the active one.
+          type: array
+          minItems: 1
+          items:
+            $ref: "#/components/schemas/LoadedModel"
         training:
           $ref: "#/components/schemas/TrainingInfo"
+    LoadedModel:
+      type: object
+      required: [fingerprint, active, share, algorithm, state_dim, actions, loaded_at, source, retiring]
+      properties:
+        fingerprint:
+          $ref: "#/components/schemas/Fingerprint"
+        active:
+          description: New episodes (but a canary's share) and stateless acts without `model` go to it.
+          type: boolean
+        share:
+          description: The share of new episodes it gets.
+          type: number
+          minimum: 0
+          maximum: 1
+        algorithm:
+          enum: [bftq, ftq]
+        state_dim:
+          $ref: "#/components/schemas/Count"
+        actions:
+          type: array
+          minItems: 1
+          items:
+            type: string
+        loaded_at:
+          $ref: "#/components/schemas/Timestamp"
+        source:
+          description: "`embedded` (built in), `file` (`--model`), `dir` (`--models DIR`) or `upload`."
+          enum: [embedded, file, dir, upload]
+        path:
+          description: The file it was loaded from (`file` and `dir`).
+          type: string
+        retiring:
+          description: Its file left `--models DIR`; it is dropped once no episode runs on it.
+          type: boolean
+    AdminModel:
+      type: object
+      allOf:
+        - $ref: "#/components/schemas/LoadedModel"
+      required: [live_episodes]
+      properties:
+        live_episodes:
+          description: Live episodes on it (with Redis, every replica's).
+          $ref: "#/components/schemas/Count"
+      unevaluatedProperties: false
+    AdminModels:
+      type: object
+      required: [active, canary, models]
+      additionalProperties: false
+      properties:
+        active:
+          $ref: "#/components/schemas/Fingerprint"
+        canary:
+          oneOf:
+            - $ref: "#/components/schemas/Canary"
+            - type: "null"
+        models:
+          type: array
+          minItems: 1
+          items:
+            $ref: "#/components/schemas/AdminModel"
+    UploadedModel:
+      type: object
+      allOf:
+        - $ref: "#/components/schemas/LoadedModel"
+      required: [created, bytes]
+      properties:
+        created:
+          description: Whether the upload loaded it (false when it was loaded already).
+          type: boolean
+        bytes:
+          description: The size of the file received.
+          $ref: "#/components/schemas/Count"
+      unevaluatedProperties: false
+    Canary:
+      type: object
+      required: [fingerprint, share]
+      additionalProperties: false
+      properties:
+        fingerprint:
+          type: string
+        share:
+          description: The share of new episodes sent to it.
+          type: number
+          minimum: 0
+          maximum: 1
+    ActiveRequest:
+      type: object
+      required: [fingerprint]
+      additionalProperties: false
+      properties:
+        fingerprint:
+          description: A loaded model.
+          type: string
+        canary:
+          oneOf:
+            - $ref: "#/components/schemas/Canary"
+            - type: "null"
+      examples:
+        - fingerprint: 82cf3ec0e1fd70f5
+          canary:
+            fingerprint: 3f93e4dc91a46349
+            share: 0.1
+    ActiveAnswer:
+      type: object
+      required: [active, canary]
+      additionalProperties: false
+      properties:
+        active:
+          type: string
+        canary:
+          oneOf:
+            - $ref: "#/components/schemas/Canary"
+            - type: "null"
     TrainingInfo:
       type: object
       required:
@@ -1148,6 +1616,11 @@ components:
         - overloaded
         - model_mismatch
         - store_unavailable
+        - unauthorized
+        - forbidden
+        - unknown_model
+        - model_in_use
+        - invalid_model
     Error:
       description: Every error answer.
       type: object
@@ -1348,15 +1821,20 @@ components:
                   const: model_mismatch
                 details:
                   type: object
-                  required: [episode_model, served_model]
+                  required: [episode_model, served_model, loaded_models]
                   additionalProperties: false
                   properties:
                     episode_model:
                       description: The fingerprint of the model the episode was started on.
                       type: string
                     served_model:
-                      description: The fingerprint of the model this server serves.
+                      description: The fingerprint of this server's active model.
                       type: string
+                    loaded_models:
+                      description: The fingerprints of every model this server has loaded.
+                      type: array
+                      items:
+                        type: string
     StoreUnavailableError:
       allOf:
         - $ref: "#/components/schemas/Error"
@@ -1380,5 +1858,67 @@ components:
               properties:
                 code:
                   const: overloaded
+                details:
+                  $ref: "#/components/schemas/NoDetails"
+    UnauthorizedError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: unauthorized
+                details:
+                  $ref: "#/components/schemas/NoDetails"
+    ForbiddenError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: forbidden
+                details:
+                  $ref: "#/components/schemas/NoDetails"
+    UnknownModelError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: unknown_model
+                details:
+                  type: object
+                  required: [fingerprint]
+                  additionalProperties: false
+                  properties:
+                    fingerprint:
+                      type: string
+    ModelInUseError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: model_in_use
+                details:
+                  type: object
+                  required: [fingerprint, live_episodes]
+                  additionalProperties: false
+                  properties:
+                    fingerprint:
+                      type: string
+                    live_episodes:
+                      $ref: "#/components/schemas/Count"
+    InvalidModelError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: invalid_model
                 details:
                   $ref: "#/components/schemas/NoDetails"

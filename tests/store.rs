@@ -339,6 +339,7 @@ async fn replicas_share_episodes_and_decide_them_on_their_model() {
             Err(StoreError::ModelMismatch {
                 episode: model.into(),
                 served: "m2".into(),
+                loaded: vec!["m2".into()],
             })
         }
     };
@@ -347,7 +348,8 @@ async fn replicas_share_episodes_and_decide_them_on_their_model() {
         e,
         StoreError::ModelMismatch {
             episode: "m1".into(),
-            served: "m2".into()
+            served: "m2".into(),
+            loaded: vec!["m2".into()],
         }
     );
     assert_eq!(other.get(id).await.unwrap().step, 1);

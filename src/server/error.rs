@@ -15,7 +15,7 @@
 //! | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one (same state) | `{"expected", "found"}` |
 //! | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
 //! | `invalid_value` | 422 | valid JSON, invalid values | `{"field", "path"}` |
-//! | `model_mismatch` | 409 | the episode was started on a model this server has not loaded | `{"episode_model", "served_model"}` (the models loaded) |
+//! | `model_mismatch` | 409 | the episode was started on a model this server has not loaded | `{"episode_model", "served_model", "loaded_models"}` (the active model, every model loaded) |
 //! | `unauthorized` | 401 | an admin route without `Authorization: Bearer TOKEN`; with `WWW-Authenticate: Bearer` | `{}` |
 //! | `forbidden` | 403 | an admin route with another token | `{}` |
 //! | `unknown_model` | 404 | an admin route naming a model that is not loaded | `{"fingerprint"}` |
@@ -76,8 +76,12 @@ pub enum ApiError {
     TooManyEpisodes(usize),
     #[error("the server is at its limit of concurrent requests: retry later")]
     Overloaded,
-    #[error("episode runs on model {episode}, which this server has not loaded (it has {served})")]
-    ModelMismatch { episode: String, served: String },
+    #[error("episode runs on model {episode}, which this server has not loaded (it has {})", loaded.join(", "))]
+    ModelMismatch {
+        episode: String,
+        served: String,
+        loaded: Vec<String>,
+    },
     #[error("the admin API needs the header Authorization: Bearer TOKEN")]
     Unauthorized,
     #[error("wrong admin token")]
@@ -169,7 +173,9 @@ impl ApiError {
             ApiError::StepConflict { expected, found, .. } => json!({ "expected": expected, "found": found }),
             ApiError::InvalidValue { field, path, .. } => json!({ "field": field, "path": path }),
             ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
-            ApiError::ModelMismatch { episode, served } => json!({ "episode_model": episode, "served_model": served }),
+            ApiError::ModelMismatch { episode, served, loaded } => {
+                json!({ "episode_model": episode, "served_model": served, "loaded_models": loaded })
+            }
             ApiError::StoreUnavailable(_) => json!({ "retry_after_seconds": RETRY_AFTER_SECONDS }),
             ApiError::UnknownModel(fingerprint) => json!({ "fingerprint": fingerprint }),
             ApiError::ModelInUse {
@@ -241,7 +247,7 @@ impl From<StoreError> for ApiError {
                 message,
             },
             StoreError::TooManyEpisodes(max) => ApiError::TooManyEpisodes(max),
-            StoreError::ModelMismatch { episode, served } => ApiError::ModelMismatch { episode, served },
+            StoreError::ModelMismatch { episode, served, loaded } => ApiError::ModelMismatch { episode, served, loaded },
             StoreError::Unavailable(why) => ApiError::StoreUnavailable(why),
             StoreError::Corrupt(why) => ApiError::Internal(why),
             StoreError::Policy(e) => e.into(),

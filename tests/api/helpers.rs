@@ -8,7 +8,7 @@ use bftq::env::{World, generate};
 use bftq::model::Model;
 use bftq::params::TrainParams;
 use bftq::regressor::ForestParams;
-use bftq::server::{AppState, ManualClock, ServerError, Settings, run};
+use bftq::server::{AdminToken, AppState, ManualClock, ModelSet, ModelSource, ServerError, Settings, run};
 use reqwest::StatusCode;
 use reqwest::header::HeaderMap;
 use serde_json::{Value, json};
@@ -66,6 +66,29 @@ pub fn settings() -> Settings {
     Settings::default()
 }
 
+/// The admin token of [`admin_settings`].
+pub const TOKEN: &str = "test-admin-token-0123456789";
+
+/// The defaults, with the admin API on ([`TOKEN`]).
+pub fn admin_settings() -> Settings {
+    Settings {
+        admin_token: Some(AdminToken::new(TOKEN).unwrap()),
+        ..settings()
+    }
+}
+
+/// [`model`] (active) and [`other_model`], both loaded.
+pub fn two_models() -> ModelSet {
+    ModelSet::new(
+        vec![
+            (model().clone(), ModelSource::Upload),
+            (other_model().clone(), ModelSource::Upload),
+        ],
+        None,
+        None,
+    )
+}
+
 /// A running server and a client.
 #[derive(Debug)]
 pub struct TestApp {
@@ -113,8 +136,8 @@ pub async fn spawn_app_with(settings: Settings) -> TestApp {
     spawn_app_with_model(model().clone(), settings).await
 }
 
-pub async fn spawn_app_with_model(model: Model, settings: Settings) -> TestApp {
-    spawn_state(AppState::new(model, settings).unwrap()).await
+pub async fn spawn_app_with_model(models: impl Into<ModelSet>, settings: Settings) -> TestApp {
+    spawn_state(AppState::new(models, settings).unwrap()).await
 }
 
 /// A server whose episodes expire by `clock` (the test advances it).
@@ -168,6 +191,26 @@ impl TestApp {
 
     pub async fn post(&self, path: &str, body: &Value) -> Answer {
         self.send(self.client.post(self.url(path)).json(body)).await
+    }
+
+    /// Sends `request` with the admin token of [`admin_settings`].
+    pub async fn admin(&self, request: reqwest::RequestBuilder) -> Answer {
+        self.send(request.bearer_auth(TOKEN)).await
+    }
+
+    /// Uploads model file bytes with the admin token.
+    pub async fn upload(&self, bytes: Vec<u8>) -> Answer {
+        let request = self
+            .client
+            .post(self.url("/v1/admin/models"))
+            .header("content-type", "application/octet-stream")
+            .body(bytes);
+        self.admin(request).await
+    }
+
+    /// `PUT /v1/admin/active` with the admin token.
+    pub async fn activate(&self, body: &Value) -> Answer {
+        self.admin(self.client.put(self.url("/v1/admin/active")).json(body)).await
     }
 
     /// POSTs `body` as it is, not necessarily JSON.

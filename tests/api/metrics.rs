@@ -98,14 +98,16 @@ async fn a_fresh_server_shows_its_model_and_zero_counts() {
     ];
     assert_eq!(m.get("bftq_model_info", &info), 1.0);
     assert_eq!(m.family("bftq_model_info").len(), 1);
+    let by_model = [("model", fingerprint.as_str())];
+    assert_eq!(m.get("bftq_model_share", &[("fingerprint", fingerprint.as_str())]), 1.0);
     for action in ["move_right", "move_bottom", "dont_move"] {
-        let labels = [("action", action)];
+        let labels = [("action", action), ("model", fingerprint.as_str())];
         assert!(m.0.contains_key(&series("bftq_decisions_total", &labels)), "{m:?}");
         assert_eq!(m.get("bftq_decisions_total", &labels), 0.0);
     }
     assert_eq!(m.get("bftq_live_episodes", &[]), 0.0);
-    assert_eq!(m.get("bftq_infeasible_decisions_total", &[]), 0.0);
-    assert_eq!(m.get("bftq_clamped_budgets_total", &[]), 0.0);
+    assert_eq!(m.get("bftq_infeasible_decisions_total", &by_model), 0.0);
+    assert_eq!(m.get("bftq_clamped_budgets_total", &by_model), 0.0);
     // A scrape is counted once it is answered: the first one saw nothing.
     assert!(m.family("bftq_http_requests_total").is_empty(), "{m:?}");
     assert_eq!(scrape(&app).await.requests("/metrics", "GET", 200), 1.0);
@@ -205,13 +207,16 @@ async fn known_traffic_gives_known_counts() {
     assert_eq!(m.get("bftq_http_request_duration_seconds_bucket", &inf), 3.0);
     assert!(m.get("bftq_http_request_duration_seconds_sum", &health) > 0.0);
 
+    let fingerprint = model().fingerprint().unwrap();
+    let by_model = [("model", fingerprint.as_str())];
     for action in ["move_right", "move_bottom", "dont_move"] {
         let n = decided.get(action).copied().unwrap_or(0.0);
-        assert_eq!(m.get("bftq_decisions_total", &[("action", action)]), n, "{action}");
+        let labels = [("action", action), ("model", fingerprint.as_str())];
+        assert_eq!(m.get("bftq_decisions_total", &labels), n, "{action}");
     }
     assert_eq!(decided.values().sum::<f64>(), 6.0);
-    assert_eq!(m.get("bftq_infeasible_decisions_total", &[]), infeasible);
-    assert_eq!(m.get("bftq_clamped_budgets_total", &[]), clamped);
+    assert_eq!(m.get("bftq_infeasible_decisions_total", &by_model), infeasible);
+    assert_eq!(m.get("bftq_clamped_budgets_total", &by_model), clamped);
     assert!(clamped >= 1.0, "the budget of 50 was not clamped");
     assert_eq!(m.get("bftq_live_episodes", &[]), 2.0);
     app.stop().await;

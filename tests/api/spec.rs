@@ -7,12 +7,15 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::Duration;
 
-use bftq::server::routes;
+use bftq::server::{admin_routes, routes};
 use reqwest::StatusCode;
 use reqwest::header::{HeaderMap, HeaderName, HeaderValue};
 use serde_json::{Value, json};
 
-use crate::helpers::{Answer, TestApp, eventually, settings, spawn_app, spawn_app_with};
+use crate::helpers::{
+    Answer, TOKEN, TestApp, admin_settings, eventually, model, other_model, settings, spawn_app, spawn_app_with,
+    spawn_app_with_model, two_models,
+};
 use crate::openapi::{METHODS, spec};
 
 /// `GET path` with the body kept as a JSON string (for text answers).
@@ -30,28 +33,46 @@ fn with_id(path: &str, id: &str) -> String {
 
 #[test]
 fn the_spec_lists_exactly_the_server_routes() {
-    let server: BTreeSet<(String, String)> = routes().iter().map(|(m, p)| (m.to_string(), p.to_string())).collect();
+    let server: BTreeSet<(String, String)> = routes()
+        .iter()
+        .chain(admin_routes())
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
     let documented = spec().operations();
     let missing: Vec<_> = server.difference(&documented).collect();
     let extra: Vec<_> = documented.difference(&server).collect();
     assert!(missing.is_empty(), "served but not in the spec: {missing:?}");
     assert!(extra.is_empty(), "in the spec but not served: {extra:?}");
-    assert_eq!(server.len(), 9, "{server:?}");
+    assert_eq!(server.len(), 13, "{server:?}");
+    // Every admin operation, and only those, needs the token.
+    for (method, path) in &documented {
+        let secured = spec().operation(method, path).get("security").is_some();
+        assert_eq!(secured, path.starts_with("/v1/admin/"), "{method} {path}");
+    }
 }
 
 /// Each documented operation answers (with the spec's own request example,
-/// which must succeed), and every other method on its path is a 405 whose
+/// which must succeed; the admin API with the token, a real model file and
+/// loaded fingerprints), and every other method on its path is a 405 whose
 /// `Allow` lists exactly the documented ones.
 #[tokio::test]
 async fn every_documented_route_answers_and_other_methods_are_405() {
-    let app = spawn_app().await;
+    let app = spawn_app_with_model(two_models(), admin_settings()).await;
     let s = spec();
+    let (active, other) = (model().fingerprint().unwrap(), other_model().fingerprint().unwrap());
     for (method, template) in s.operations() {
         let id = app.create_episode(0.3, Some(1)).await;
-        let path = with_id(&template, &id);
+        let path = with_id(&template, &id).replace("{fingerprint}", &other);
         let op = s.operation(&method, &template);
-        let mut request = app.client.request(method.parse().unwrap(), app.url(&path));
-        if let Some(example) = op["requestBody"]["content"]["application/json"].get("example") {
+        let mut request = app
+            .client
+            .request(method.parse().unwrap(), app.url(&path))
+            .bearer_auth(TOKEN);
+        if template == "/v1/admin/active" {
+            request = request.json(&json!({ "fingerprint": active }));
+        } else if template == "/v1/admin/models" && method == "POST" {
+            request = request.body(other_model().to_bytes().unwrap());
+        } else if let Some(example) = op["requestBody"]["content"]["application/json"].get("example") {
             request = request.json(example);
         }
         let a = if template == "/metrics" {
@@ -75,7 +96,7 @@ async fn every_documented_route_answers_and_other_methods_are_405() {
         if allowed.contains("GET") {
             allowed.insert("HEAD".into());
         }
-        let path = with_id(template, &app.create_episode(0.3, None).await);
+        let path = with_id(template, &app.create_episode(0.3, None).await).replace("{fingerprint}", &other);
         for method in METHODS.map(str::to_uppercase) {
             if allowed.contains(&method) {
                 continue;

@@ -46,9 +46,22 @@ fn every_error() -> Vec<(ApiError, &'static str)> {
             ApiError::ModelMismatch {
                 episode: "a".into(),
                 served: "b".into(),
+                loaded: vec!["b".into(), "c".into()],
             },
             "ModelMismatchError",
         ),
+        (ApiError::Unauthorized, "UnauthorizedError"),
+        (ApiError::Forbidden, "ForbiddenError"),
+        (ApiError::UnknownModel("0123456789abcdef".into()), "UnknownModelError"),
+        (
+            ApiError::ModelInUse {
+                fingerprint: "0123456789abcdef".into(),
+                live_episodes: 3,
+                message: "in use".into(),
+            },
+            "ModelInUseError",
+        ),
+        (ApiError::InvalidModel("not a bftq model file".into()), "InvalidModelError"),
         (ApiError::StoreUnavailable("refused".into()), "StoreUnavailableError"),
         (ApiError::Internal("secret".into()), "InternalError"),
     ]
@@ -155,10 +168,15 @@ fn every_body_has_an_example_and_requests_are_closed() {
     for (method, path) in s.operations() {
         let op = s.operation(&method, &path);
         if let Some(body) = op.get("requestBody") {
-            let media = &body["content"]["application/json"];
-            assert!(media.get("example").is_some(), "{method} {path}: request example");
-            let schema = s.resolve(&media["schema"]);
-            assert_eq!(schema["additionalProperties"], false, "{method} {path}");
+            // An upload is a model file's bytes, not JSON.
+            if let Some(bytes) = body["content"].get("application/octet-stream") {
+                assert_eq!(bytes["schema"]["format"], "binary", "{method} {path}");
+            } else {
+                let media = &body["content"]["application/json"];
+                assert!(media.get("example").is_some(), "{method} {path}: request example");
+                let schema = s.resolve(&media["schema"]);
+                assert_eq!(schema["additionalProperties"], false, "{method} {path}");
+            }
         }
         for (status, response) in op["responses"].as_object().unwrap() {
             for (media, content) in s.resolve(response)["content"].as_object().into_iter().flatten() {

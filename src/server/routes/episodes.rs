@@ -86,7 +86,8 @@ async fn episodes_act(
     let decide = |model: &str, stepper: &Stepper| {
         let served = catalog.get(model).ok_or_else(|| StoreError::ModelMismatch {
             episode: model.to_string(),
-            served: catalog.fingerprints(),
+            served: catalog.active().fingerprint().to_string(),
+            loaded: catalog.models().iter().map(|m| m.fingerprint().to_string()).collect(),
         })?;
         Ok(stepper.decide(served.policy(), &body.state, mode)?)
     };

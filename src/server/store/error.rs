@@ -14,9 +14,15 @@ pub enum StoreError {
     StepConflict { expected: u64, found: u64, message: String },
     #[error("too many live episodes (at most {0})")]
     TooManyEpisodes(usize),
-    /// The episode runs on a model this server does not serve.
-    #[error("episode runs on model {episode}, this server serves {served}")]
-    ModelMismatch { episode: String, served: String },
+    /// The episode runs on a model this server has not loaded.
+    #[error("episode runs on model {episode}, which this server has not loaded (it has {})", loaded.join(", "))]
+    ModelMismatch {
+        episode: String,
+        /// The server's active model.
+        served: String,
+        /// Every model the server has loaded.
+        loaded: Vec<String>,
+    },
     /// The store cannot be reached (Redis down, a timeout). A write sent
     /// before a timeout may still have been applied: a client that resends
     /// an act with its `step` gets the same decision either way.
