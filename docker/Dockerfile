@@ -45,6 +45,7 @@ RUN --mount=type=cache,id=bftq-cargo-registry,target=/usr/local/cargo/registry \
     target="$(uname -m)-unknown-linux-musl" \
     && cargo build --release --locked --target "$target" --bin bftq \
     && install -D -m 0755 "target/$target/release/bftq" /out/bftq \
+    && install -d -m 1777 /out/tmp \
     && /out/bftq --version
 
 FROM scratch AS runtime
@@ -52,6 +53,9 @@ LABEL org.opencontainers.image.title="bftq" \
       org.opencontainers.image.description="Budgeted Fitted-Q policy server (HTTP v1 API)" \
       org.opencontainers.image.licenses="MIT"
 COPY --from=build /out/bftq /bftq
+# Where a model upload (POST /v1/admin/models) is streamed before it is
+# checked; with a read-only root, mount a tmpfs here.
+COPY --from=build /out/tmp /tmp
 USER 65532:65532
 ENV BFTQ_ADDR=0.0.0.0:8080 \
     BFTQ_REQUEST_TIMEOUT=8

@@ -36,6 +36,9 @@ services:
     stop_grace_period: 15s
     restart: unless-stopped
     read_only: true
+    # Model uploads are streamed to /tmp before they are checked.
+    tmpfs:
+      - /tmp
     cap_drop:
       - ALL
     security_opt:
@@ -63,6 +66,9 @@ services:
     stop_grace_period: 15s
     restart: unless-stopped
     read_only: true
+    # Model uploads are streamed to /tmp before they are checked.
+    tmpfs:
+      - /tmp
     cap_drop:
       - ALL
     security_opt:

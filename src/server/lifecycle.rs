@@ -129,11 +129,11 @@ impl Shared {
             live_episodes: live,
             message: why,
         };
+        let live = self.stored("live", self.store.live_on(model.key())).await?;
         if catalog.is_routed(fingerprint) {
             let role = if Arc::ptr_eq(catalog.active(), &model) { "active" } else { "the canary" };
-            return Err(in_use(0, format!("model {fingerprint} is {role}: activate another first")));
+            return Err(in_use(live, format!("model {fingerprint} is {role}: activate another first")));
         }
-        let live = self.stored("live", self.store.live_on(model.key())).await?;
         if live > 0 {
             return Err(in_use(
                 live,

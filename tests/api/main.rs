@@ -15,6 +15,7 @@ mod golden;
 mod lifetime;
 mod limits;
 mod metrics;
+mod models;
 mod openapi;
 mod process;
 mod replicas;
