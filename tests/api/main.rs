@@ -18,6 +18,7 @@ mod metrics;
 mod models;
 mod openapi;
 mod process;
+mod reload;
 mod replicas;
 mod routes;
 mod spec;

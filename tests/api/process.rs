@@ -4,7 +4,7 @@
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn bftq() -> Command {
+pub fn bftq() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_bftq"));
     for var in [
         "BFTQ_MODEL",
@@ -14,6 +14,9 @@ fn bftq() -> Command {
         "BFTQ_LOG",
         "BFTQ_STORE",
         "BFTQ_STORE_PREFIX",
+        "BFTQ_MODELS",
+        "BFTQ_ACTIVE",
+        "BFTQ_ADMIN_TOKEN",
     ] {
         c.env_remove(var);
     }
@@ -21,7 +24,7 @@ fn bftq() -> Command {
 }
 
 /// Waits for `child` to exit, for at most `limit`.
-fn wait(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+pub fn wait(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
     let deadline = Instant::now() + limit;
     while Instant::now() < deadline {
         if let Some(status) = child.try_wait().unwrap() {
@@ -97,6 +100,15 @@ fn a_bad_model_or_address_exits_with_one_line() {
     let junk = junk.to_str().unwrap();
     fails_with_one_line(&["serve", "--model", junk, "--addr", "127.0.0.1:0"], "not a bftq model");
     fails_with_one_line(&["serve", "--model", "/nonexistent/m.bftq"], "/nonexistent/m.bftq");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let empty = empty.to_str().unwrap();
+    fails_with_one_line(&["serve", "--models", empty, "--addr", "127.0.0.1:0"], "no *.bftq file in it");
+    fails_with_one_line(&["serve", "--models", dir.path().to_str().unwrap()], "not a bftq model");
+    let unknown = ["serve", "--addr", "127.0.0.1:0", "--active", "0123456789abcdef"];
+    fails_with_one_line(&unknown, "--active 0123456789abcdef: no such model loaded");
+    let bad_token = ["serve", "--addr", "127.0.0.1:0", "--admin-token", "two words"];
+    fails_with_one_line(&bad_token, "admin token");
     let (_dir, good) = saved_model();
     let no_address = ["serve", "--model", &good, "--addr", "no-such-address"];
     fails_with_one_line(&no_address, "cannot listen on no-such-address");

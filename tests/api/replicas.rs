@@ -32,22 +32,26 @@ fn models() -> (tempfile::TempDir, String, String) {
 
 impl Replica {
     fn start(model: &str, store: &str) -> Replica {
+        Replica::start_with(&["--model", model], store)
+    }
+
+    /// A replica with `models` (its `--model` flags: the first is active).
+    fn start_with(models: &[&str], store: &str) -> Replica {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_bftq"));
-        for var in ["BFTQ_MODEL", "BFTQ_ADDR", "BFTQ_STORE", "BFTQ_STORE_PREFIX", "BFTQ_LOG"] {
+        for var in [
+            "BFTQ_MODEL",
+            "BFTQ_MODELS",
+            "BFTQ_ACTIVE",
+            "BFTQ_ADMIN_TOKEN",
+            "BFTQ_ADDR",
+            "BFTQ_STORE",
+            "BFTQ_STORE_PREFIX",
+            "BFTQ_LOG",
+        ] {
             cmd.env_remove(var);
         }
-        let serve = [
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--workers",
-            "1",
-            "--model",
-            model,
-            "--store",
-            store,
-        ];
-        let (child, addr, _) = crate::helpers::spawn_serve(cmd.args(serve).stderr(Stdio::null()));
+        let serve = ["serve", "--addr", "127.0.0.1:0", "--workers", "1", "--store", store];
+        let (child, addr, _) = crate::helpers::spawn_serve(cmd.args(serve).args(models).stderr(Stdio::null()));
         Replica {
             child,
             base: format!("http://{addr}"),
@@ -107,7 +111,11 @@ impl Drop for Replica {
 
 /// The states of the walk, the library's episode over them, step by step.
 fn library_chain(budget: f64, seed: u64, steps: usize) -> Vec<(f64, usize)> {
-    let policy = &crate::helpers::model().policy;
+    chain_of(&crate::helpers::model().policy, budget, seed, steps)
+}
+
+/// [`library_chain`] with another policy.
+fn chain_of(policy: &bftq::policy::BudgetedPolicy, budget: f64, seed: u64, steps: usize) -> Vec<(f64, usize)> {
     let mut stepper = Stepper::new(budget, seed);
     (0..steps)
         .map(|k| {
@@ -289,4 +297,37 @@ async fn a_replica_with_another_model_refuses_the_episode() {
     assert_eq!(details["served_model"], fp(crate::helpers::other_model()));
     // Its own replica goes on.
     a.act(&id, &[0.0, 0.0], 0).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_episode_keeps_its_model_on_a_replica_where_another_is_active() {
+    let Some(redis) = Redis::start() else { return };
+    let (_dir, model, other) = models();
+    let fp = |m: &bftq::model::Model| m.fingerprint().unwrap();
+    let (a, b) = (fp(crate::helpers::model()), fp(crate::helpers::other_model()));
+    let only_a = Replica::start(&model, &redis.url());
+    // B active, A loaded beside it.
+    let both = Replica::start_with(&["--model", &other, "--model", &model], &redis.url());
+    let id = only_a.create(0.3, 17).await;
+    let want = library_chain(0.3, 17, 6);
+    for (k, &(budget, action)) in want.iter().enumerate() {
+        let replica = if k == 0 { &only_a } else { &both };
+        let d = replica.act(&id, &crate::helpers::states()[k], k as u64).await;
+        assert_eq!(d["model_version"], a.as_str(), "step {k}: {d}");
+        assert_eq!((d["budget"].as_f64(), d["action"].as_u64()), (Some(budget), Some(action as u64)), "{d}");
+    }
+    let (_, view) = both.get(&format!("/v1/episodes/{id}")).await;
+    assert_eq!((view["model_version"].as_str(), view["step"].as_u64()), (Some(a.as_str()), Some(6)));
+    // A new episode there is B's; the replica that has only A refuses it,
+    // naming what it has loaded.
+    let new = both.create(0.3, 18).await;
+    let first = both.act(&new, &crate::helpers::states()[0], 0).await;
+    assert_eq!(first["model_version"], b.as_str());
+    let want = chain_of(&crate::helpers::other_model().policy, 0.3, 18, 1);
+    assert_eq!(first["action"].as_u64(), Some(want[0].1 as u64));
+    let (status, body, _) = only_a
+        .post(&format!("/v1/episodes/{new}/act"), json!({ "state": [0.0, 0.0], "step": 1 }))
+        .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert_eq!(body["error"]["details"]["loaded_models"], json!([a]));
 }
