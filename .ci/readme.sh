@@ -24,7 +24,7 @@ block() {
   ' README.md
 }
 
-for name in curl train default-model; do
+for name in curl train models default-model; do
   [ -n "$(block "$name")" ] || { echo "README block ci:$name is missing"; exit 1; }
 done
 
@@ -53,6 +53,26 @@ echo "--- README block ci:train"
 block train > "$work/train.sh"
 (cd "$work" && bash -euo pipefail train.sh) > "$work/train.out"
 tail -n 20 "$work/train.out"
+
+echo "--- README block ci:models (a server with an admin token, the model trained above)"
+export T=readme-admin-token-0123456789
+BFTQ_ADMIN_TOKEN=$T bftq serve > "$work/serve-admin.log" 2>&1 &
+server=$!
+for _ in $(seq 1 100); do
+  curl -sf localhost:8080/health > /dev/null && break
+  sleep 0.2
+done
+block models > "$work/models.sh"
+(cd "$work" && bash -euo pipefail models.sh) | tee "$work/models.out"
+fp=$(bftq inspect --model "$work/my.bftq" | python3 -c 'import json,sys; print(json.load(sys.stdin)["fingerprint"])')
+for want in '"created":true' '"source":"upload"' "\"active\":\"$fp\""; do
+  grep -q "$want" "$work/models.out" || { echo "README models output lacks $want"; exit 1; }
+done
+[ "$(curl -s localhost:8080/v1/model | python3 -c 'import json,sys; print(json.load(sys.stdin)["fingerprint"])')" = "$fp" ] \
+  || { echo "the uploaded model is not active"; exit 1; }
+kill -TERM "$server"
+wait "$server"
+server=
 
 echo "--- README block ci:default-model (must rebuild the embedded model bit for bit)"
 block default-model > "$work/model.sh"

@@ -163,7 +163,9 @@ async fn a_failed_decision_changes_nothing() {
     for (s, _redis) in stores(10).await {
         let id = s.start(budget(1.0), None, &m1()).await.unwrap().episode_id;
         let e = s
-            .act(id, &[0.0], None, |_: &str, _: &Stepper| Err(PolicyError::Budget(-1.0).into()))
+            .act(id, &[0.0], None, |_: &str, _: &Stepper| {
+                Err(PolicyError::Budget(-1.0).into())
+            })
             .await;
         assert_eq!(e.unwrap_err(), StoreError::Policy(PolicyError::Budget(-1.0)));
         assert_eq!(s.get(id).await.unwrap().step, 0);
@@ -409,9 +411,7 @@ async fn redis_away_is_unavailable_and_its_return_is_noticed() {
         url: redis.url(),
         prefix: "away".into(),
     };
-    let s = Episodes::open(&spec, config(10), Arc::new(SystemClock))
-        .await
-        .unwrap();
+    let s = Episodes::open(&spec, config(10), Arc::new(SystemClock)).await.unwrap();
     s.ready().await.unwrap();
     redis.stop();
     assert!(matches!(s.ready().await, Err(StoreError::Unavailable(_))));

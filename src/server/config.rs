@@ -190,11 +190,20 @@ impl Config {
     /// order, so a bad model never holds a port).
     pub fn from_args(args: ServeArgs) -> Result<Config, ServerError> {
         let models = if args.model.is_empty() && args.models.is_none() {
-            ModelSet::new(vec![(embedded_model()?, ModelSource::Embedded)], args.active.clone(), None)
+            ModelSet::new(
+                vec![(embedded_model()?, ModelSource::Embedded)],
+                args.active.clone(),
+                None,
+            )
         } else {
             ModelSet::load(&args.model, args.models.as_deref(), args.active.clone())?
         };
-        let admin_token = args.admin_token.as_deref().map(AdminToken::new).transpose().map_err(ServerError::Config)?;
+        let admin_token = args
+            .admin_token
+            .as_deref()
+            .map(AdminToken::new)
+            .transpose()
+            .map_err(ServerError::Config)?;
         if args.workers == Some(0) {
             return Err(ServerError::Config(
                 "the number of workers must be greater than 0".into(),

@@ -288,7 +288,13 @@ mod tests {
     fn admin_tokens_match_only_themselves() {
         let t = AdminToken::new("s3cret-token-0123").expect("a valid token");
         assert!(t.matches(b"s3cret-token-0123"));
-        for other in [&b"s3cret-token-0124"[..], b"s3cret-token-012", b"s3cret-token-01234", b"", b"S3cret-token-0123"] {
+        for other in [
+            &b"s3cret-token-0124"[..],
+            b"s3cret-token-012",
+            b"s3cret-token-01234",
+            b"",
+            b"S3cret-token-0123",
+        ] {
             assert!(!t.matches(other), "{:?}", String::from_utf8_lossy(other));
         }
         assert!(AdminToken::new("").is_err());

@@ -173,7 +173,11 @@ impl ApiError {
             ApiError::StepConflict { expected, found, .. } => json!({ "expected": expected, "found": found }),
             ApiError::InvalidValue { field, path, .. } => json!({ "field": field, "path": path }),
             ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
-            ApiError::ModelMismatch { episode, served, loaded } => {
+            ApiError::ModelMismatch {
+                episode,
+                served,
+                loaded,
+            } => {
                 json!({ "episode_model": episode, "served_model": served, "loaded_models": loaded })
             }
             ApiError::StoreUnavailable(_) => json!({ "retry_after_seconds": RETRY_AFTER_SECONDS }),
@@ -247,7 +251,15 @@ impl From<StoreError> for ApiError {
                 message,
             },
             StoreError::TooManyEpisodes(max) => ApiError::TooManyEpisodes(max),
-            StoreError::ModelMismatch { episode, served, loaded } => ApiError::ModelMismatch { episode, served, loaded },
+            StoreError::ModelMismatch {
+                episode,
+                served,
+                loaded,
+            } => ApiError::ModelMismatch {
+                episode,
+                served,
+                loaded,
+            },
             StoreError::Unavailable(why) => ApiError::StoreUnavailable(why),
             StoreError::Corrupt(why) => ApiError::Internal(why),
             StoreError::Policy(e) => e.into(),
@@ -255,12 +267,10 @@ impl From<StoreError> for ApiError {
     }
 }
 
-/// What the tower middleware (timeout, load shedding) fails with, as an
+/// What the tower middleware (load shedding) fails with, as an
 /// [`ApiError`].
-pub(crate) fn from_middleware(err: tower::BoxError, timeout_seconds: f64) -> ApiError {
-    if err.is::<tower::timeout::error::Elapsed>() {
-        ApiError::Timeout(timeout_seconds)
-    } else if err.is::<tower::load_shed::error::Overloaded>() {
+pub(crate) fn from_middleware(err: tower::BoxError) -> ApiError {
+    if err.is::<tower::load_shed::error::Overloaded>() {
         ApiError::Overloaded
     } else {
         ApiError::Internal(format!("middleware: {err}"))
@@ -283,12 +293,10 @@ mod tests {
 
     #[test]
     fn middleware_errors_map_to_their_codes() {
-        let elapsed: tower::BoxError = Box::new(tower::timeout::error::Elapsed::new());
-        assert_eq!(from_middleware(elapsed, 10.0), ApiError::Timeout(10.0));
         let shed: tower::BoxError = Box::new(tower::load_shed::error::Overloaded::new());
-        assert_eq!(from_middleware(shed, 10.0), ApiError::Overloaded);
+        assert_eq!(from_middleware(shed), ApiError::Overloaded);
         let other: tower::BoxError = "boom".into();
-        assert_eq!(from_middleware(other, 10.0).code(), "internal");
+        assert_eq!(from_middleware(other).code(), "internal");
     }
 
     #[test]

@@ -131,8 +131,15 @@ impl Shared {
         };
         let live = self.stored("live", self.store.live_on(model.key())).await?;
         if catalog.is_routed(fingerprint) {
-            let role = if Arc::ptr_eq(catalog.active(), &model) { "active" } else { "the canary" };
-            return Err(in_use(live, format!("model {fingerprint} is {role}: activate another first")));
+            let role = if Arc::ptr_eq(catalog.active(), &model) {
+                "active"
+            } else {
+                "the canary"
+            };
+            return Err(in_use(
+                live,
+                format!("model {fingerprint} is {role}: activate another first"),
+            ));
         }
         if live > 0 {
             return Err(in_use(

@@ -191,11 +191,18 @@ impl Metrics {
         let model = || Label::new("model", fingerprint.to_string());
         let counter = |name: &'static str, mut labels: Vec<Label>| {
             labels.push(model());
-            self.recorder.register_counter(&Key::from_parts(name, labels), &METADATA)
+            self.recorder
+                .register_counter(&Key::from_parts(name, labels), &METADATA)
         };
-        let info = [("fingerprint", fingerprint), ("algorithm", algorithm), ("mode", &self.mode)]
-            .map(|(k, v)| Label::new(k, v.to_string()));
-        let info = self.recorder.register_gauge(&Key::from_parts(MODEL_INFO, info.to_vec()), &METADATA);
+        let info = [
+            ("fingerprint", fingerprint),
+            ("algorithm", algorithm),
+            ("mode", &self.mode),
+        ]
+        .map(|(k, v)| Label::new(k, v.to_string()));
+        let info = self
+            .recorder
+            .register_gauge(&Key::from_parts(MODEL_INFO, info.to_vec()), &METADATA);
         info.set(1.0);
         let share = vec![Label::new("fingerprint", fingerprint.to_string())];
         ModelSeries {
@@ -206,7 +213,9 @@ impl Metrics {
             infeasible: counter(INFEASIBLE, vec![]),
             clamped: counter(CLAMPED, vec![]),
             info,
-            share: self.recorder.register_gauge(&Key::from_parts(MODEL_SHARE, share), &METADATA),
+            share: self
+                .recorder
+                .register_gauge(&Key::from_parts(MODEL_SHARE, share), &METADATA),
         }
     }
 
@@ -317,8 +326,16 @@ fn describe(recorder: &PrometheusRecorder) {
             Some(Unit::Count),
             "Decisions whose budget was above the model's grid and lowered to its top, by model.",
         ),
-        (MODEL_INFO, None, "A model of this server: 1 while loaded, 0 once dropped."),
-        (MODEL_SHARE, None, "The share of new episodes a model gets (active and canary)."),
+        (
+            MODEL_INFO,
+            None,
+            "A model of this server: 1 while loaded, 0 once dropped.",
+        ),
+        (
+            MODEL_SHARE,
+            None,
+            "The share of new episodes a model gets (active and canary).",
+        ),
         (
             STORE_DURATION,
             Some(Unit::Seconds),

@@ -28,6 +28,7 @@
 
 mod answer;
 mod config;
+mod deadline;
 mod domain;
 mod error;
 mod extract;
@@ -61,7 +62,6 @@ use axum::serve::ListenerExt;
 use tower::ServiceBuilder;
 use tower::limit::GlobalConcurrencyLimitLayer;
 use tower::load_shed::LoadShedLayer;
-use tower::timeout::TimeoutLayer;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
@@ -119,8 +119,8 @@ fn reload_on_hangup(state: AppState) -> Result<tokio::task::JoinHandle<()>, Serv
     #[cfg(unix)]
     {
         use tokio::signal::unix::{SignalKind, signal};
-        let mut hangup = signal(SignalKind::hangup())
-            .map_err(|e| ServerError::Config(format!("cannot handle signals: {e}")))?;
+        let mut hangup =
+            signal(SignalKind::hangup()).map_err(|e| ServerError::Config(format!("cannot handle signals: {e}")))?;
         Ok(tokio::spawn(async move {
             while hangup.recv().await.is_some() {
                 match state.reload().await {
@@ -185,23 +185,18 @@ pub async fn run(
 
 /// The router with its middleware, outermost first: metrics, request id, tracing
 /// span, request id echo, panic to 500, middleware errors to JSON, load
-/// shedding over the concurrency limit; then per route group a timeout and
-/// a body limit (the admin API has its own: an upload is large and slow).
+/// shedding over the concurrency limit, the request's deadline (the admin
+/// API has its own: an upload is large and slow), body limit.
 pub fn app(state: AppState) -> Router {
     let settings = state.settings().clone();
-    let limits = |timeout: std::time::Duration| {
-        let seconds = timeout.as_secs_f64();
-        ServiceBuilder::new()
-            .layer(HandleErrorLayer::new(move |err| async move {
-                error::from_middleware(err, seconds)
-            }))
-            .layer(TimeoutLayer::new(timeout))
-            .layer(DefaultBodyLimit::max(settings.body_limit))
-    };
-    let mut router = routes::router().layer(limits(settings.request_timeout));
+    let mut router = routes::router();
     if settings.admin_token.is_some() {
-        router = router.merge(routes::admin_router().layer(limits(settings.admin_timeout)));
+        router = router.merge(routes::admin_router());
     }
+    let deadlines = deadline::DeadlineLayer {
+        request: settings.request_timeout,
+        admin: settings.admin_timeout,
+    };
     let middleware = ServiceBuilder::new()
         // Outermost: it sees every answer, the middleware's own included.
         .layer(axum::middleware::from_fn_with_state(
@@ -218,14 +213,14 @@ pub fn app(state: AppState) -> Router {
         )
         .layer(PropagateRequestIdLayer::x_request_id())
         .layer(CatchPanicLayer::custom(error::from_panic))
-        .layer(HandleErrorLayer::new(move |err| async move {
-            error::from_middleware(err, 0.0)
-        }))
+        .layer(HandleErrorLayer::new(|err| async move { error::from_middleware(err) }))
         // Refuse at once rather than queue: a queued request would wait
         // outside the timeout, for ever.
         .layer(LoadShedLayer::new())
         // Global: a plain ConcurrencyLimitLayer would limit each route apart.
-        .layer(GlobalConcurrencyLimitLayer::new(settings.concurrency));
+        .layer(GlobalConcurrencyLimitLayer::new(settings.concurrency))
+        .layer(deadlines)
+        .layer(DefaultBodyLimit::max(settings.body_limit));
     routes::with_fallbacks(router).layer(middleware).with_state(state)
 }
 

@@ -151,7 +151,11 @@ pub(crate) struct Served {
 
 impl Served {
     pub(crate) fn new(model: Model, fingerprint: &str, source: ModelSource, metrics: &Metrics) -> Self {
-        let series = metrics.model_series(fingerprint, &model.policy.algorithm().to_string(), model.policy.action_names());
+        let series = metrics.model_series(
+            fingerprint,
+            &model.policy.algorithm().to_string(),
+            model.policy.action_names(),
+        );
         Served {
             model,
             key: ModelKey::new(fingerprint),
@@ -319,7 +323,11 @@ impl Catalog {
         let canary = self.canary.as_ref().map_or(0.0, |c| c.share);
         if **self.active.fingerprint() == *fingerprint {
             1.0 - canary
-        } else if self.canary.as_ref().is_some_and(|c| **c.model.fingerprint() == *fingerprint) {
+        } else if self
+            .canary
+            .as_ref()
+            .is_some_and(|c| **c.model.fingerprint() == *fingerprint)
+        {
             canary
         } else {
             0.0
@@ -338,7 +346,10 @@ impl Catalog {
     /// Whether new episodes may go to `fingerprint` (active or canary).
     pub(crate) fn is_routed(&self, fingerprint: &str) -> bool {
         **self.active.fingerprint() == *fingerprint
-            || self.canary.as_ref().is_some_and(|c| **c.model.fingerprint() == *fingerprint)
+            || self
+                .canary
+                .as_ref()
+                .is_some_and(|c| **c.model.fingerprint() == *fingerprint)
     }
 
     /// The fingerprints loaded, for error messages.
@@ -363,13 +374,24 @@ impl Catalog {
     pub(crate) fn adding(&self, served: Arc<Served>, mode: Mode) -> Result<Catalog, ServerError> {
         let mut models = self.models.clone();
         models.push(served);
-        self.with(models, self.active.clone(), self.canary.clone(), self.retiring.clone(), mode)
+        self.with(
+            models,
+            self.active.clone(),
+            self.canary.clone(),
+            self.retiring.clone(),
+            mode,
+        )
     }
 
     /// The same catalog without `fingerprint` (neither active nor canary);
     /// its `/metrics` info and share go to 0.
     pub(crate) fn removing(&self, fingerprint: &str, mode: Mode) -> Result<Catalog, ServerError> {
-        let models = self.models.iter().filter(|m| **m.fingerprint() != *fingerprint).cloned().collect();
+        let models = self
+            .models
+            .iter()
+            .filter(|m| **m.fingerprint() != *fingerprint)
+            .cloned()
+            .collect();
         let retiring = self.retiring.iter().filter(|r| ***r != *fingerprint).cloned().collect();
         let next = self.with(models, self.active.clone(), self.canary.clone(), retiring, mode)?;
         if let Some(gone) = self.get(fingerprint) {
@@ -414,10 +436,17 @@ impl Models {
             served.push(Arc::new(Served::new(model, &fingerprint, source, metrics)));
         }
         let active = match &set.active {
-            Some(fp) => served.iter().find(|m| **m.fingerprint() == **fp).cloned().ok_or_else(|| {
-                let all: Vec<&str> = served.iter().map(|m| &**m.fingerprint()).collect();
-                ServerError::Config(format!("--active {fp}: no such model loaded (loaded: {})", all.join(", ")))
-            })?,
+            Some(fp) => served
+                .iter()
+                .find(|m| **m.fingerprint() == **fp)
+                .cloned()
+                .ok_or_else(|| {
+                    let all: Vec<&str> = served.iter().map(|m| &**m.fingerprint()).collect();
+                    ServerError::Config(format!(
+                        "--active {fp}: no such model loaded (loaded: {})",
+                        all.join(", ")
+                    ))
+                })?,
             None => served
                 .first()
                 .cloned()

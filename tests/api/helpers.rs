@@ -210,7 +210,8 @@ impl TestApp {
 
     /// `PUT /v1/admin/active` with the admin token.
     pub async fn activate(&self, body: &Value) -> Answer {
-        self.admin(self.client.put(self.url("/v1/admin/active")).json(body)).await
+        self.admin(self.client.put(self.url("/v1/admin/active")).json(body))
+            .await
     }
 
     /// POSTs `body` as it is, not necessarily JSON.

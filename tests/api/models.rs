@@ -3,7 +3,7 @@
 //! real server; every decision checked against the library's own.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use bftq::model::{FORMAT_VERSION, Model};
 use bftq::policy::{BudgetedPolicy, Mode, Stepper};
@@ -127,7 +127,10 @@ async fn a_switch_under_load_keeps_every_episode_on_the_model_it_started_on() {
     // B arrives while the load runs; a second upload of it changes nothing.
     let up = app.upload(other_model().to_bytes().unwrap()).await;
     assert_eq!(up.status, StatusCode::CREATED, "{}", up.body);
-    assert_eq!((up.body["fingerprint"].as_str(), up.body["created"].as_bool()), (Some(b.as_str()), Some(true)));
+    assert_eq!(
+        (up.body["fingerprint"].as_str(), up.body["created"].as_bool()),
+        (Some(b.as_str()), Some(true))
+    );
     assert_eq!(up.body["active"], false);
     let again = app.upload(other_model().to_bytes().unwrap()).await;
     assert_eq!(again.status, StatusCode::OK, "{}", again.body);
@@ -150,13 +153,19 @@ async fn a_switch_under_load_keeps_every_episode_on_the_model_it_started_on() {
             assert_eq!(r.body["model_version"], a.as_str());
             assert_decided_as(&r.body, &expected[k], &format!("A episode seed {seed} step {k}"));
         }
-        assert_eq!(app.get(&format!("/v1/episodes/{id}")).await.body["model_version"], a.as_str());
+        assert_eq!(
+            app.get(&format!("/v1/episodes/{id}")).await.body["model_version"],
+            a.as_str()
+        );
     }
     // New episodes are B's.
     let mut new = Vec::new();
     for seed in 100..110 {
         let id = app.create_episode(0.2, Some(seed)).await;
-        assert_eq!(app.get(&format!("/v1/episodes/{id}")).await.body["model_version"], b.as_str());
+        assert_eq!(
+            app.get(&format!("/v1/episodes/{id}")).await.body["model_version"],
+            b.as_str()
+        );
         let expected = replay(&other_model().policy, 0.2, seed, &walk[..2]);
         for (k, e) in expected.iter().enumerate() {
             let r = app.act(&id, &walk[k], Some(k as u64)).await;
@@ -167,10 +176,14 @@ async fn a_switch_under_load_keeps_every_episode_on_the_model_it_started_on() {
     }
 
     // A cannot go while its episodes live; B while it is active.
-    let refused = app.admin(app.client.delete(app.url(&format!("/v1/admin/models/{a}")))).await;
+    let refused = app
+        .admin(app.client.delete(app.url(&format!("/v1/admin/models/{a}"))))
+        .await;
     let details = refused.assert_error(StatusCode::CONFLICT, "model_in_use");
     assert!(details["live_episodes"].as_u64().unwrap() >= 50, "{details}");
-    let refused = app.admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}")))).await;
+    let refused = app
+        .admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}"))))
+        .await;
     refused.assert_error(StatusCode::CONFLICT, "model_in_use");
 
     // Rollback: new episodes are A's again; B's finish on B.
@@ -178,7 +191,11 @@ async fn a_switch_under_load_keeps_every_episode_on_the_model_it_started_on() {
     let back = app.create_episode(0.2, Some(7)).await;
     let r = app.act(&back, &walk[0], Some(0)).await;
     assert_eq!(r.body["model_version"], a.as_str());
-    assert_decided_as(&r.body, &replay(&model().policy, 0.2, 7, &walk[..1])[0], "after the rollback");
+    assert_decided_as(
+        &r.body,
+        &replay(&model().policy, 0.2, 7, &walk[..1])[0],
+        "after the rollback",
+    );
     let r = app.act(&new[0], &walk[2], Some(2)).await;
     assert_eq!(r.body["model_version"], b.as_str());
 
@@ -191,13 +208,23 @@ async fn a_switch_under_load_keeps_every_episode_on_the_model_it_started_on() {
     let live: Vec<(String, u64)> = listed(&app).await;
     assert_eq!(live, vec![(a.clone(), 51), (b.clone(), 10)]);
     for id in &new {
-        assert_eq!(app.delete(&format!("/v1/episodes/{id}")).await.status, StatusCode::NO_CONTENT);
+        assert_eq!(
+            app.delete(&format!("/v1/episodes/{id}")).await.status,
+            StatusCode::NO_CONTENT
+        );
     }
-    let gone = app.admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}")))).await;
+    let gone = app
+        .admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}"))))
+        .await;
     assert_eq!(gone.status, StatusCode::NO_CONTENT, "{}", gone.body);
     assert_eq!(listed(&app).await, vec![(a.clone(), 51)]);
-    let missing = app.admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}")))).await;
-    assert_eq!(missing.assert_error(StatusCode::NOT_FOUND, "unknown_model")["fingerprint"], b.as_str());
+    let missing = app
+        .admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}"))))
+        .await;
+    assert_eq!(
+        missing.assert_error(StatusCode::NOT_FOUND, "unknown_model")["fingerprint"],
+        b.as_str()
+    );
     app.stop().await;
 }
 
@@ -222,7 +249,10 @@ async fn bad_uploads_are_refused_and_change_nothing() {
         a.assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_model");
         let message = a.body["error"]["message"].as_str().unwrap();
         assert!(message.contains(says), "{what}: {message}");
-        assert!(!message.contains("bftq-upload"), "{what}: the temporary file shows: {message}");
+        assert!(
+            !message.contains("bftq-upload"),
+            "{what}: the temporary file shows: {message}"
+        );
         assert_eq!(app.get("/v1/model").await.body, before, "{what}");
         assert_eq!(listed(&app).await, vec![(fp(model()), 0)], "{what}");
     }
@@ -254,12 +284,21 @@ async fn the_admin_api_needs_its_token_and_is_absent_without_one() {
         let none = app.send(request()).await;
         none.assert_error(StatusCode::UNAUTHORIZED, "unauthorized");
         assert_eq!(none.headers["www-authenticate"], "Bearer", "{method} {path}");
-        let basic = app.send(request().header("authorization", format!("Basic {TOKEN}"))).await;
+        let basic = app
+            .send(request().header("authorization", format!("Basic {TOKEN}")))
+            .await;
         basic.assert_error(StatusCode::UNAUTHORIZED, "unauthorized");
         let empty = app.send(request().header("authorization", "Bearer")).await;
         empty.assert_error(StatusCode::UNAUTHORIZED, "unauthorized");
-        for wrong in ["wrong", &TOKEN[..TOKEN.len() - 1], &format!("{TOKEN}x"), &TOKEN.to_uppercase()] {
-            let a = app.send(request().header("authorization", format!("Bearer {wrong}"))).await;
+        for wrong in [
+            "wrong",
+            &TOKEN[..TOKEN.len() - 1],
+            &format!("{TOKEN}x"),
+            &TOKEN.to_uppercase(),
+        ] {
+            let a = app
+                .send(request().header("authorization", format!("Bearer {wrong}")))
+                .await;
             a.assert_error(StatusCode::FORBIDDEN, "forbidden");
         }
     }
@@ -272,7 +311,10 @@ async fn the_admin_api_needs_its_token_and_is_absent_without_one() {
             .client
             .request(method.parse().unwrap(), plain.url(path))
             .bearer_auth(TOKEN);
-        plain.send(request).await.assert_error(StatusCode::NOT_FOUND, "not_found");
+        plain
+            .send(request)
+            .await
+            .assert_error(StatusCode::NOT_FOUND, "not_found");
     }
     plain.stop().await;
 }
@@ -310,7 +352,15 @@ async fn a_canary_gets_its_share_of_new_episodes() {
     for id in on_b.iter().take(5) {
         assert_eq!(app.act(id, &[0.0, 0.0], Some(0)).await.status, StatusCode::OK);
     }
-    let metrics = app.client.get(app.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    let metrics = app
+        .client
+        .get(app.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
     let value = |series: &str| {
         metrics
             .lines()
@@ -327,9 +377,18 @@ async fn a_canary_gets_its_share_of_new_episodes() {
     assert_eq!(decided_b, 5.0, "{metrics}");
     // Bad switches are refused, naming the field; the canary stays.
     for (body, path) in [
-        (json!({ "fingerprint": a, "canary": { "fingerprint": b, "share": 1.5 } }), "canary.share"),
-        (json!({ "fingerprint": a, "canary": { "fingerprint": a, "share": 0.1 } }), "canary.fingerprint"),
-        (json!({ "fingerprint": a, "canary": { "fingerprint": "0123456789abcdef", "share": 0.1 } }), "canary.fingerprint"),
+        (
+            json!({ "fingerprint": a, "canary": { "fingerprint": b, "share": 1.5 } }),
+            "canary.share",
+        ),
+        (
+            json!({ "fingerprint": a, "canary": { "fingerprint": a, "share": 0.1 } }),
+            "canary.fingerprint",
+        ),
+        (
+            json!({ "fingerprint": a, "canary": { "fingerprint": "0123456789abcdef", "share": 0.1 } }),
+            "canary.fingerprint",
+        ),
         (json!({ "fingerprint": "0123456789abcdef" }), "fingerprint"),
     ] {
         let r = app.activate(&body).await;
@@ -339,7 +398,9 @@ async fn a_canary_gets_its_share_of_new_episodes() {
     let listed_now = app.admin(app.client.get(app.url("/v1/admin/models"))).await.body;
     assert_eq!(listed_now["canary"]["fingerprint"], b.as_str());
     // The canary cannot be deleted; a switch without one removes it.
-    let refused = app.admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}")))).await;
+    let refused = app
+        .admin(app.client.delete(app.url(&format!("/v1/admin/models/{b}"))))
+        .await;
     let details = refused.assert_error(StatusCode::CONFLICT, "model_in_use");
     assert_eq!(details["live_episodes"].as_u64(), Some(on_b.len() as u64));
     assert_eq!(app.activate(&json!({ "fingerprint": a })).await.status, StatusCode::OK);
@@ -371,7 +432,10 @@ async fn a_stateless_act_may_name_a_loaded_model() {
         assert_decided_as(&d.body, &expected[0], &format!("{named:?}"));
     }
     let unknown = app
-        .post("/v1/act", &json!({ "state": state, "budget": 0.3, "model": "0123456789abcdef" }))
+        .post(
+            "/v1/act",
+            &json!({ "state": state, "budget": 0.3, "model": "0123456789abcdef" }),
+        )
         .await;
     unknown.assert_invalid("model");
     // GET /v1/model: the active model, and both listed.

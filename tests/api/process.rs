@@ -103,7 +103,10 @@ fn a_bad_model_or_address_exits_with_one_line() {
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let empty = empty.to_str().unwrap();
-    fails_with_one_line(&["serve", "--models", empty, "--addr", "127.0.0.1:0"], "no *.bftq file in it");
+    fails_with_one_line(
+        &["serve", "--models", empty, "--addr", "127.0.0.1:0"],
+        "no *.bftq file in it",
+    );
     fails_with_one_line(&["serve", "--models", dir.path().to_str().unwrap()], "not a bftq model");
     let unknown = ["serve", "--addr", "127.0.0.1:0", "--active", "0123456789abcdef"];
     fails_with_one_line(&unknown, "--active 0123456789abcdef: no such model loaded");

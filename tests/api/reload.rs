@@ -101,7 +101,9 @@ async fn sighup_rereads_the_models_directory() {
     );
     let logged = std::fs::read_to_string(&log).unwrap();
     assert!(
-        logged.lines().any(|l| l.contains("bad.bftq") && l.contains("not a bftq model file")),
+        logged
+            .lines()
+            .any(|l| l.contains("bad.bftq") && l.contains("not a bftq model file")),
         "the bad file's cause is not in the log:\n{logged}"
     );
 
@@ -123,7 +125,11 @@ async fn sighup_rereads_the_models_directory() {
     .await;
     assert!(retiring, "{:?}", models(&client, &base).await);
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    assert_eq!(models(&client, &base).await.len(), 2, "A was dropped with a live episode");
+    assert_eq!(
+        models(&client, &base).await.len(),
+        2,
+        "A was dropped with a live episode"
+    );
     assert_eq!(act(1).await["model_version"], a.as_str());
     let ended = client.delete(format!("{base}/v1/episodes/{id}")).send().await.unwrap();
     assert_eq!(ended.status(), StatusCode::NO_CONTENT);
@@ -133,7 +139,10 @@ async fn sighup_rereads_the_models_directory() {
     .await;
     assert!(dropped, "{:?}", models(&client, &base).await);
 
-    let killed = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(killed.success());
     let status = wait(&mut child, Duration::from_secs(10)).expect("no exit after SIGTERM");
     assert!(status.success(), "{status:?}");

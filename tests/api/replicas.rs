@@ -314,10 +314,17 @@ async fn an_episode_keeps_its_model_on_a_replica_where_another_is_active() {
         let replica = if k == 0 { &only_a } else { &both };
         let d = replica.act(&id, &crate::helpers::states()[k], k as u64).await;
         assert_eq!(d["model_version"], a.as_str(), "step {k}: {d}");
-        assert_eq!((d["budget"].as_f64(), d["action"].as_u64()), (Some(budget), Some(action as u64)), "{d}");
+        assert_eq!(
+            (d["budget"].as_f64(), d["action"].as_u64()),
+            (Some(budget), Some(action as u64)),
+            "{d}"
+        );
     }
     let (_, view) = both.get(&format!("/v1/episodes/{id}")).await;
-    assert_eq!((view["model_version"].as_str(), view["step"].as_u64()), (Some(a.as_str()), Some(6)));
+    assert_eq!(
+        (view["model_version"].as_str(), view["step"].as_u64()),
+        (Some(a.as_str()), Some(6))
+    );
     // A new episode there is B's; the replica that has only A refuses it,
     // naming what it has loaded.
     let new = both.create(0.3, 18).await;
@@ -326,7 +333,10 @@ async fn an_episode_keeps_its_model_on_a_replica_where_another_is_active() {
     let want = chain_of(&crate::helpers::other_model().policy, 0.3, 18, 1);
     assert_eq!(first["action"].as_u64(), Some(want[0].1 as u64));
     let (status, body, _) = only_a
-        .post(&format!("/v1/episodes/{new}/act"), json!({ "state": [0.0, 0.0], "step": 1 }))
+        .post(
+            &format!("/v1/episodes/{new}/act"),
+            json!({ "state": [0.0, 0.0], "step": 1 }),
+        )
         .await;
     assert_eq!(status, StatusCode::CONFLICT, "{body}");
     assert_eq!(body["error"]["details"]["loaded_models"], json!([a]));

@@ -61,7 +61,10 @@ fn every_error() -> Vec<(ApiError, &'static str)> {
             },
             "ModelInUseError",
         ),
-        (ApiError::InvalidModel("not a bftq model file".into()), "InvalidModelError"),
+        (
+            ApiError::InvalidModel("not a bftq model file".into()),
+            "InvalidModelError",
+        ),
         (ApiError::StoreUnavailable("refused".into()), "StoreUnavailableError"),
         (ApiError::Internal("secret".into()), "InternalError"),
     ]

@@ -90,12 +90,26 @@ impl Upload {
     async fn create(app: &AppState) -> Result<(Upload, tokio::fs::File), ApiError> {
         let dir = std::env::temp_dir();
         for _ in 0..8 {
-            let name = format!("bftq-upload-{}-{:016x}.part", std::process::id(), app.store.fresh_seed());
+            let name = format!(
+                "bftq-upload-{}-{:016x}.part",
+                std::process::id(),
+                app.store.fresh_seed()
+            );
             let path = dir.join(name);
-            match tokio::fs::OpenOptions::new().write(true).create_new(true).open(&path).await {
+            match tokio::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+                .await
+            {
                 Ok(file) => return Ok((Upload(path), file)),
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-                Err(e) => return Err(ApiError::Internal(format!("cannot create an upload file in {}: {e}", dir.display()))),
+                Err(e) => {
+                    return Err(ApiError::Internal(format!(
+                        "cannot create an upload file in {}: {e}",
+                        dir.display()
+                    )));
+                }
             }
         }
         Err(ApiError::Internal("cannot name an upload file".into()))

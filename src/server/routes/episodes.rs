@@ -8,11 +8,11 @@ use serde::Deserialize;
 use super::Route;
 use crate::policy::Stepper;
 use crate::server::answer::{DecisionAnswer, EpisodeAnswer};
-use crate::server::store::StoreError;
 use crate::server::domain::{Budget, EpisodeId, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
 use crate::server::state::AppState;
+use crate::server::store::StoreError;
 
 pub(super) fn routes() -> Vec<Route> {
     vec![
@@ -51,7 +51,9 @@ async fn episodes_create(
         let catalog = app.catalog();
         let draw = (app.store.fresh_seed() >> 11) as f64 / (1u64 << 53) as f64;
         let served = catalog.for_new_episode(draw);
-        let episode = app.stored("start", app.store.start(body.budget, seed, served.key())).await?;
+        let episode = app
+            .stored("start", app.store.start(body.budget, seed, served.key()))
+            .await?;
         // A switch and a delete of the model between the choice and the
         // start would leave the episode on a model gone: start it again.
         if app.catalog().get(served.fingerprint()).is_some() {

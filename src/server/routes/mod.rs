@@ -102,7 +102,9 @@ fn register(routes: Vec<Route>, table: &[(&str, &str)]) -> Router<AppState> {
 /// route is in `router`.
 pub(crate) fn with_fallbacks(router: Router<AppState>) -> Router<AppState> {
     // After the routes: it applies to the routes registered so far.
-    router.method_not_allowed_fallback(method_not_allowed).fallback(not_found)
+    router
+        .method_not_allowed_fallback(method_not_allowed)
+        .fallback(not_found)
 }
 
 async fn not_found(uri: Uri) -> ApiError {

@@ -91,7 +91,9 @@ impl Episodes {
     pub async fn open(spec: &StoreSpec, config: StoreConfig, clock: Arc<dyn Clock>) -> Result<Self, StoreError> {
         Ok(match spec {
             StoreSpec::Memory => Episodes::Memory(EpisodeStore::with_clock(config, clock)),
-            StoreSpec::Redis { url, prefix } => Episodes::Redis(Box::new(RedisStore::connect(url, prefix, config).await?)),
+            StoreSpec::Redis { url, prefix } => {
+                Episodes::Redis(Box::new(RedisStore::connect(url, prefix, config).await?))
+            }
         })
     }
 
@@ -154,7 +156,13 @@ impl Episodes {
     /// Acts on episode `id` at `state` (see [`EpisodeStore::act`]); with
     /// Redis, `decide` may be asked again when an act on another replica
     /// moved the episode on first.
-    pub async fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
+    pub async fn act(
+        &self,
+        id: EpisodeId,
+        state: &[f64],
+        step: Option<u64>,
+        decide: impl Decide,
+    ) -> Result<Acted, StoreError> {
         match self {
             Episodes::Memory(s) => s.act(id, state, step, decide),
             Episodes::Redis(s) => s.act(id, state, step, decide).await,
@@ -310,7 +318,13 @@ impl EpisodeStore {
     /// act must be the next step, or a retry of the last one with the same
     /// state, which `decide` is asked again with the same stepper (the
     /// answer has `retry` set) and which changes nothing.
-    pub fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
+    pub fn act(
+        &self,
+        id: EpisodeId,
+        state: &[f64],
+        step: Option<u64>,
+        decide: impl Decide,
+    ) -> Result<Acted, StoreError> {
         self.with_episode(id, |ep, now| {
             if ep.ended {
                 return Err(StoreError::EpisodeEnded(id));

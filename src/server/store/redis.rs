@@ -431,7 +431,13 @@ impl RedisStore {
     /// Acts on episode `id` at `state`, as [`super::EpisodeStore::act`]
     /// does; a race lost to an act on another replica is decided again from
     /// the episode as that act left it.
-    pub async fn act(&self, id: EpisodeId, state: &[f64], step: Option<u64>, decide: impl Decide) -> Result<Acted, StoreError> {
+    pub async fn act(
+        &self,
+        id: EpisodeId,
+        state: &[f64],
+        step: Option<u64>,
+        decide: impl Decide,
+    ) -> Result<Acted, StoreError> {
         let mut cached = self.stripes[id.shard(LOCK_STRIPES)].lock().await;
         let result = self.act_on(id, state, step, &decide, cached.remove(&id)).await;
         if let Ok((_, record)) = &result {
@@ -503,7 +509,12 @@ impl RedisStore {
                     let blob = postcard::to_stdvec(&next).map_err(|e| StoreError::Corrupt(e.to_string()))?;
                     invocation = self.act.prepare_invoke();
                     invocation.key(&key).key(&live).key(&model_live);
-                    invocation.arg(stepper.step()).arg(blob).arg(next.step).arg(ttl).arg(id.to_string());
+                    invocation
+                        .arg(stepper.step())
+                        .arg(blob)
+                        .arg(next.step)
+                        .arg(ttl)
+                        .arg(id.to_string());
                     (Acted::advanced(stepper, decision, model.clone()), Some(next))
                 }
             };

@@ -83,7 +83,10 @@ fn using_an_episode_keeps_it_alive_and_reading_does_not() {
 fn a_full_store_sweeps_before_refusing() {
     let (s, clock) = store(Duration::from_secs(20), 1);
     s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap();
-    assert_eq!(s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap_err(), StoreError::TooManyEpisodes(1));
+    assert_eq!(
+        s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap_err(),
+        StoreError::TooManyEpisodes(1)
+    );
     clock.advance(Duration::from_secs(21));
     s.start(budget(1.0), None, &ModelKey::new("v1")).unwrap();
 }
