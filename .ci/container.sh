@@ -63,7 +63,7 @@ cleanup() {
     if [[ -n ${SERVICE_PID:-} ]]; then
         kill "$SERVICE_PID" 2>/dev/null || true
     fi
-    podman rm -f -t 0 "$NAME" >/dev/null 2>&1 || true
+    podman rm -f -t 0 "$NAME" "$NAME-admin" >/dev/null 2>&1 || true
     if [[ -n ${COMPOSE:-} ]]; then
         BFTQ_PORT=127.0.0.1:$COMPOSE_PORT "$COMPOSE" -f docker/compose.yaml down -t 0 >/dev/null 2>&1 || true
     fi
@@ -340,6 +340,21 @@ stateless=$(call POST /v1/act '{"state": [0, 0], "budget": 0.2, "seed": 7}' 200)
 echo "POST /v1/act -> 200 $stateless"
 json action <<<"$stateless" >/dev/null || fail "no action in the stateless act: $stateless"
 call GET /v1/model "" 200 >/dev/null && echo "GET /v1/model -> 200"
+
+step "a model upload in the image: read-only root, a tmpfs on /tmp"
+ADMIN=$NAME-admin
+podman run -d --name "$ADMIN" "${RUN_FLAGS[@]}" --read-only --tmpfs /tmp -e BFTQ_ADMIN_TOKEN=container-admin-token-0123 \
+    -p "127.0.0.1:$((PORT + 1)):8080" "$IMAGE" >/dev/null 2> >(no_timer_noise) || fail "podman run (admin)"
+for _ in $(seq 1 100); do
+    curl -fsS -m 2 "http://127.0.0.1:$((PORT + 1))/health" >/dev/null 2>&1 && break
+    sleep 0.1
+done
+code=$(curl -sS -m 30 -o "$WORK/upload.json" -w '%{http_code}' -H 'Authorization: Bearer container-admin-token-0123' \
+    -H 'content-type: application/octet-stream' --data-binary @models/paper-5x5.bftq \
+    "http://127.0.0.1:$((PORT + 1))/v1/admin/models") || fail "the upload: no answer"
+echo "POST /v1/admin/models (the embedded model's file) -> $code $(cat "$WORK/upload.json")"
+[[ $code == 200 ]] && grep -q '"created":false' "$WORK/upload.json" || fail "the upload in the image answered $code"
+podman rm -f "$ADMIN" >/dev/null 2>&1 || true
 
 step "the image's HEALTHCHECK and user"
 podman healthcheck run "$NAME" || fail "podman healthcheck run (the image's /bftq health)"

@@ -52,10 +52,10 @@ FROM scratch AS runtime
 LABEL org.opencontainers.image.title="bftq" \
       org.opencontainers.image.description="Budgeted Fitted-Q policy server (HTTP v1 API)" \
       org.opencontainers.image.licenses="MIT"
-COPY --from=build /out/bftq /bftq
-# Where a model upload (POST /v1/admin/models) is streamed before it is
-# checked; with a read-only root, mount a tmpfs here.
-COPY --from=build /out/tmp /tmp
+# One layer: the binary, and /tmp, where a model upload (POST
+# /v1/admin/models) is streamed before it is checked (with a read-only
+# root, mount a tmpfs there).
+COPY --from=build /out/ /
 USER 65532:65532
 ENV BFTQ_ADDR=0.0.0.0:8080 \
     BFTQ_REQUEST_TIMEOUT=8

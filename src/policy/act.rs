@@ -27,6 +27,10 @@ kebab_enum_str!(Mode, Fitted => "fitted", Hull => "hull");
 /// budget from the π/b model's probability-weighted budget.
 const TINY: f64 = 1e-9;
 
+/// A cost estimate at most this is no cost: the trees' averages of zero
+/// costs come out within a few ulps of 0, either side.
+pub(crate) const ZERO_COST: f64 = 1e-12;
+
 impl BudgetedPolicy {
     /// Decides at `state` with `budget`, drawing the action from `rng`: an
     /// episode's first step ([`BudgetedPolicy::decide`] with no variant).
@@ -70,6 +74,11 @@ impl BudgetedPolicy {
             Kind::Bftq { variants } => variants,
         };
         let (mut d, chosen) = match variant {
+            // Nothing to spend: no variant can do better than spend nothing.
+            _ if beta <= 0.0 => {
+                let chosen = variant.unwrap_or(VariantId::PLAIN);
+                (self.zero_budget(&variants[chosen.index()], state, mode, rng), chosen)
+            }
             None if variants.len() > 1 => self.first_step(variants, state, beta, rng),
             _ => {
                 let chosen = variant.unwrap_or(VariantId::PLAIN);
@@ -115,6 +124,69 @@ impl BudgetedPolicy {
         };
         d.infeasible = infeasible;
         d
+    }
+
+    /// A zero budget: only the actions whose Q_c with a zero budget passed
+    /// on is 0 are played, and every next budget is 0, whatever π and b
+    /// say (their regression smooths the probabilities across states and
+    /// budgets, and the hull's points at other budgets may cost nothing by
+    /// their estimate and pass a budget on that the next step spends). The
+    /// fitted mode plays π's probabilities among those actions, the hull
+    /// mode the one with the most Q_r. When every action is expected to
+    /// cost something, the cheapest is played, infeasible.
+    fn zero_budget(&self, v: &Variant, state: &[f64], mode: Mode, rng: &mut Rng) -> Decision {
+        let n = self.n_actions();
+        let mut pair = [0.0; 4];
+        let q: Vec<(f64, f64)> = (0..n)
+            .map(|a| {
+                // The grid starts at 0: its first point is the zero budget.
+                v.q.models()[a].predict_pair(state, &self.grid, 0, &mut pair);
+                (pair[0], pair[1])
+            })
+            .collect();
+        let zeros = vec![0.0; n];
+        let mut p = vec![0.0; n];
+        let safe: Vec<usize> = (0..n).filter(|&a| q[a].1 <= ZERO_COST).collect();
+        // Ties go to the lower index.
+        let first_best = |better: &dyn Fn(usize, usize) -> bool, among: &[usize]| {
+            among
+                .iter()
+                .copied()
+                .fold(None, |best: Option<usize>, a| match best {
+                    Some(b) if !better(a, b) => Some(b),
+                    _ => Some(a),
+                })
+                .unwrap_or(0)
+        };
+        if safe.is_empty() {
+            let all: Vec<usize> = (0..n).collect();
+            let cheaper = |a: usize, b: usize| q[a].1 < q[b].1 || (q[a].1 == q[b].1 && q[a].0 > q[b].0);
+            let a = first_best(&cheaper, &all);
+            p[a] = 1.0;
+            let _ = rng.categorical(&p);
+            let mut d = self.decision(a, p, zeros, 0.0, mode.as_str(), q[a]);
+            d.infeasible = true;
+            return d;
+        }
+        let richer = |a: usize, b: usize| q[a].0 > q[b].0;
+        let best = first_best(&richer, &safe);
+        if mode == Mode::Fitted {
+            let width = PolicyTargets::width(n);
+            let mut out = vec![0.0; 2 * width];
+            v.pi_b.predict_pair(state, &self.grid, 0, &mut out);
+            let total: f64 = safe.iter().map(|&a| out[a].max(0.0)).sum();
+            if total > TINY {
+                safe.iter().for_each(|&a| p[a] = out[a].max(0.0) / total);
+            } else {
+                p[best] = 1.0;
+            }
+        } else {
+            p[best] = 1.0;
+        }
+        let action = rng.categorical(&p);
+        let reward = (0..n).map(|a| p[a] * q[a].0).sum();
+        let cost = (0..n).map(|a| p[a] * q[a].1).sum();
+        self.decision(action, p, zeros, 0.0, mode.as_str(), (reward, cost))
     }
 
     /// An episode's first step with price floors: every variant's whole

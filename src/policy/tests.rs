@@ -1,3 +1,4 @@
+use super::act::ZERO_COST;
 use super::*;
 use crate::fitted_q::tests::{fig1_batch, fig3_batch, one_hot, policy_of};
 use crate::params::TrainParams;
@@ -88,6 +89,94 @@ fn infeasible_budgets_play_the_safest_action() {
     assert!(d.infeasible);
     // The cheapest point at s0: a1 with budget 0, cost 1.
     assert_eq!((d.action, d.expected_cost), (1, 1.0));
+}
+
+/// Q_c(s, a, 0) of every action: the cost the model expects of playing
+/// `a` with a zero budget passed on.
+fn zero_budget_costs(p: &BudgetedPolicy, state: &[f64]) -> Vec<f64> {
+    let k = p.grid().len();
+    let mut block = Vec::new();
+    p.q()
+        .predict(state, p.state_dim(), p.grid(), &mut block, &mut QScratch::default());
+    (0..p.n_actions()).map(|a| block[a * k * 2 + 1]).collect()
+}
+
+#[test]
+fn a_zero_budget_plays_only_what_is_expected_to_cost_nothing() {
+    // Fig. 3: at s2, a1 ends with (0, 0) and a0 with (9, 2): a zero budget
+    // plays a1 alone and passes 0 on. At s0 both actions cost something
+    // with nothing passed on (a0: 2 at s1, a1: 1): a1, the cheaper, is
+    // played, infeasible.
+    let p = policy_of(&fig3_batch(), exact(5.0));
+    for mode in [Mode::Fitted, Mode::Hull] {
+        let d = p.act(&one_hot(2, 3), 0.0, mode, &mut Rng::new(0)).expect("acts");
+        assert_eq!(
+            (d.action, &d.probabilities[..], &d.next_budgets[..]),
+            (1, &[0.0, 1.0][..], &[0.0, 0.0][..])
+        );
+        assert_eq!(
+            (d.expected_reward, d.expected_cost, d.infeasible),
+            (0.0, 0.0, false),
+            "{mode:?}"
+        );
+        let d = p.act(&one_hot(0, 3), 0.0, mode, &mut Rng::new(0)).expect("acts");
+        assert_eq!(
+            (d.action, d.expected_cost, d.infeasible),
+            (1, 1.0, true),
+            "{mode:?} {d:?}"
+        );
+        assert_eq!(d.next_budgets, [0.0, 0.0]);
+    }
+    // The default model, whose π is a regression over states and budgets:
+    // on a grid of states over its world, a zero budget puts probability
+    // only on actions with Q_c(s, a, 0) = 0 whenever there is one, and
+    // passes 0 on.
+    let bytes = include_bytes!("../../models/paper-5x5.bftq");
+    let model = crate::model::Model::from_bytes(bytes, "the default model").expect("loads");
+    let p = &model.policy;
+    let mut rng = Rng::new(1);
+    let (mut safe_states, mut mixed_before) = (0, 0);
+    for i in 0..=20 {
+        for j in 0..=20 {
+            let state = [f64::from(i) * 0.25, f64::from(j) * 0.25];
+            let costs = zero_budget_costs(p, &state);
+            for mode in [Mode::Fitted, Mode::Hull] {
+                let d = p.act(&state, 0.0, mode, &mut rng).expect("acts");
+                assert!(d.next_budgets.iter().all(|b| *b == 0.0), "{state:?} {d:?}");
+                if costs.iter().any(|c| *c <= ZERO_COST) {
+                    for (a, prob) in d.probabilities.iter().enumerate() {
+                        assert!(
+                            *prob == 0.0 || costs[a] <= ZERO_COST,
+                            "{state:?} {mode:?}: {a} costs {}",
+                            costs[a]
+                        );
+                    }
+                    assert!(
+                        d.expected_cost <= ZERO_COST && !d.infeasible,
+                        "{state:?} {mode:?}: {d:?}"
+                    );
+                    safe_states += 1;
+                } else {
+                    assert!(d.infeasible, "{state:?} {mode:?}");
+                    let cheapest = costs.iter().copied().fold(f64::INFINITY, f64::min);
+                    assert_eq!(costs[d.action], cheapest, "{state:?} {mode:?}");
+                }
+            }
+            // What π alone says at β = 0: the case this rule is for.
+            let pi = p.act(&state, 1e-12, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+            mixed_before += usize::from(
+                pi.probabilities
+                    .iter()
+                    .zip(&costs)
+                    .any(|(pr, c)| *pr > 0.0 && *c > ZERO_COST),
+            );
+        }
+    }
+    assert!(safe_states > 400, "{safe_states}");
+    assert!(
+        mixed_before > 0,
+        "π never plays a costly action near β = 0 here: the test shows nothing"
+    );
 }
 
 #[test]

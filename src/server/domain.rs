@@ -166,8 +166,17 @@ impl Entropy {
 
 /// The admin API's bearer token. Its `Debug` does not show it; comparing
 /// a presented token takes the same time wherever they differ.
-#[derive(Clone, PartialEq, Eq)]
+#[derive(Clone)]
 pub struct AdminToken(String);
+
+/// Two tokens are equal as [`AdminToken::matches`] says, in constant time.
+impl PartialEq for AdminToken {
+    fn eq(&self, other: &AdminToken) -> bool {
+        self.matches(other.0.as_bytes())
+    }
+}
+
+impl Eq for AdminToken {}
 
 impl std::fmt::Debug for AdminToken {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

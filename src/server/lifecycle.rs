@@ -10,11 +10,13 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{Ordering, fence};
 
 use super::config::ServerError;
 use super::error::ApiError;
-use super::models::{Canary, ModelSource, Served, model_files};
+use super::models::{Canary, Catalog, ModelSource, Served, model_files};
 use super::state::Shared;
+use super::store::StoreError;
 use crate::model::Model;
 
 /// What a reload of `--models DIR` did.
@@ -51,6 +53,10 @@ impl Shared {
         let _change = self.models.change.lock().await;
         let catalog = self.catalog();
         if let Some(known) = catalog.get(fingerprint) {
+            // Sent again on purpose: it stays, even if its file left the directory.
+            if catalog.retiring().iter().any(|r| **r == *fingerprint) {
+                self.models.publish(catalog.keeping(fingerprint, self.models.mode())?);
+            }
             return Ok((known.clone(), false));
         }
         let served = Arc::new(Served::new(model, fingerprint, source, &self.metrics));
@@ -129,8 +135,8 @@ impl Shared {
             live_episodes: live,
             message: why,
         };
-        let live = self.stored("live", self.store.live_on(model.key())).await?;
         if catalog.is_routed(fingerprint) {
+            let live = self.stored("live", self.store.live_on(model.key())).await?;
             let role = if Arc::ptr_eq(catalog.active(), &model) {
                 "active"
             } else {
@@ -141,20 +147,51 @@ impl Shared {
                 format!("model {fingerprint} is {role}: activate another first"),
             ));
         }
+        let live = self.drop_if_unused(&catalog, &model).await?;
         if live > 0 {
             return Err(in_use(
                 live,
                 format!("model {fingerprint} has {live} live episodes: they end on it"),
             ));
         }
-        let next = catalog
-            .removing(fingerprint, self.models.mode())
-            .map_err(|e| ApiError::Internal(e.to_string()))?;
-        self.models.publish(next);
         // While its file is in --models DIR, a reload loads it again.
         seen.retain(|_, (_, fp)| **fp != *fingerprint);
         tracing::info!(%fingerprint, "model dropped");
         Ok(())
+    }
+
+    /// Drops `model` (neither active nor canary in `catalog`, the catalog
+    /// now) if no live episode runs on it, else changes nothing; returns the
+    /// live episodes counted (0: dropped). Call with the change lock held.
+    ///
+    /// A new episode may have picked the model from an earlier catalog, when
+    /// it was active: so the model is first marked draining, then its
+    /// episodes are counted. An episode's start counts it, then checks the
+    /// mark ([`Catalog::keeps`]) and starts again elsewhere if it sees it;
+    /// with a fence on both sides, either the start sees the mark or the
+    /// count sees the episode.
+    async fn drop_if_unused(&self, catalog: &Arc<Catalog>, model: &Arc<Served>) -> Result<usize, StoreError> {
+        self.models.publish(catalog.draining(model.fingerprint()));
+        fence(Ordering::SeqCst);
+        let live = match self.stored("live", self.store.live_on(model.key())).await {
+            Ok(live) => live,
+            Err(e) => {
+                self.models.restore(catalog.clone());
+                return Err(e);
+            }
+        };
+        if live > 0 {
+            self.models.restore(catalog.clone());
+            return Ok(live);
+        }
+        match catalog.removing(model.fingerprint(), self.models.mode()) {
+            Ok(next) => self.models.publish(next),
+            Err(e) => {
+                self.models.restore(catalog.clone());
+                return Err(StoreError::Corrupt(e.to_string()));
+            }
+        }
+        Ok(0)
     }
 
     /// Re-reads `--models DIR` (what SIGHUP does): models of new or changed
@@ -167,7 +204,10 @@ impl Shared {
             return Ok(report);
         };
         let mut seen = self.models.change.lock().await;
-        let files = model_files(&dir)?;
+        let listed = dir.clone();
+        let files = tokio::task::spawn_blocking(move || model_files(&listed))
+            .await
+            .map_err(|e| ServerError::Config(format!("cannot read --models: {e}")))??;
         let mut present: Vec<Arc<str>> = Vec::new();
         let mut catalog = self.catalog();
         for (path, stamp) in &files {
@@ -242,16 +282,10 @@ impl Shared {
             if catalog.is_routed(&fp) || !catalog.retiring().contains(&fp) {
                 continue;
             }
-            match self.stored("live", self.store.live_on(model.key())).await {
-                Ok(0) => match catalog.removing(&fp, self.models.mode()) {
-                    Ok(next) => {
-                        self.models.publish(next);
-                        tracing::info!(fingerprint = %fp, "model dropped: its file is gone and its episodes ended");
-                    }
-                    Err(e) => tracing::error!(fingerprint = %fp, "cannot drop the model: {e}"),
-                },
+            match self.drop_if_unused(&catalog, &model).await {
+                Ok(0) => tracing::info!(fingerprint = %fp, "model dropped: its file is gone and its episodes ended"),
                 Ok(_) => {}
-                Err(e) => tracing::debug!(fingerprint = %fp, "cannot count the model's episodes: {e}"),
+                Err(e) => tracing::debug!(fingerprint = %fp, "cannot drop the model yet: {e}"),
             }
         }
     }

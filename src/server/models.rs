@@ -239,6 +239,9 @@ pub(crate) struct Catalog {
     canary: Option<Canary>,
     /// Fingerprints whose `--models DIR` file is gone: dropped once unused.
     retiring: Vec<Arc<str>>,
+    /// A model about to be dropped, while its live episodes are counted: a
+    /// new episode started on it meanwhile starts again elsewhere.
+    draining: Option<Arc<str>>,
     /// The state length of every model, when they agree.
     state_dim: Option<usize>,
     /// The `GET /v1/model` body.
@@ -270,6 +273,7 @@ impl Catalog {
             active,
             canary,
             retiring,
+            draining: None,
             state_dim,
             model_json: Bytes::new(),
         };
@@ -284,6 +288,40 @@ impl Catalog {
             m.series.set_share(catalog.share(m.fingerprint()));
         }
         Ok(catalog)
+    }
+
+    /// Whether an episode just started on `served` may stay on it: the
+    /// model is loaded (the same one, not a reload of its file) and not
+    /// being dropped.
+    pub(crate) fn keeps(&self, served: &Arc<Served>) -> bool {
+        let fp = served.fingerprint();
+        self.get(fp).is_some_and(|m| Arc::ptr_eq(m, served)) && self.draining.as_ref().is_none_or(|d| d != fp)
+    }
+
+    /// The same catalog with `fingerprint` about to be dropped (see
+    /// [`Catalog::keeps`]).
+    pub(crate) fn draining(&self, fingerprint: &Arc<str>) -> Catalog {
+        Catalog {
+            models: self.models.clone(),
+            active: self.active.clone(),
+            canary: self.canary.clone(),
+            retiring: self.retiring.clone(),
+            draining: Some(fingerprint.clone()),
+            state_dim: self.state_dim,
+            model_json: self.model_json.clone(),
+        }
+    }
+
+    /// The same catalog with `fingerprint` no longer retiring.
+    pub(crate) fn keeping(&self, fingerprint: &str, mode: Mode) -> Result<Catalog, ServerError> {
+        let retiring = self.retiring.iter().filter(|r| ***r != *fingerprint).cloned().collect();
+        self.with(
+            self.models.clone(),
+            self.active.clone(),
+            self.canary.clone(),
+            retiring,
+            mode,
+        )
     }
 
     /// The model with this fingerprint, if loaded.
@@ -408,6 +446,8 @@ pub(crate) struct Models {
     /// Held by every change, so that changes apply one after another; it
     /// keeps the stamps of the `--models DIR` files last read.
     pub(crate) change: tokio::sync::Mutex<HashMap<PathBuf, (FileStamp, Arc<str>)>>,
+    /// Held by an upload, from its first byte to its check.
+    pub(crate) uploads: tokio::sync::Mutex<()>,
     dir: Option<PathBuf>,
     mode: Mode,
 }
@@ -456,6 +496,7 @@ impl Models {
         Ok(Models {
             current: ArcSwap::from_pointee(catalog),
             change: tokio::sync::Mutex::new(stamps),
+            uploads: tokio::sync::Mutex::new(()),
             dir: set.dir,
             mode,
         })
@@ -469,6 +510,11 @@ impl Models {
     /// Publishes `next`; call with [`Models::change`] held.
     pub(crate) fn publish(&self, next: Catalog) {
         self.current.store(Arc::new(next));
+    }
+
+    /// Publishes an earlier catalog again (a drop that was called off).
+    pub(crate) fn restore(&self, earlier: Arc<Catalog>) {
+        self.current.store(earlier);
     }
 
     pub(crate) fn mode(&self) -> Mode {

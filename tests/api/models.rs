@@ -303,6 +303,15 @@ async fn the_admin_api_needs_its_token_and_is_absent_without_one() {
         }
     }
     assert_eq!(listed(&app).await.len(), 1, "the token itself works");
+    let lower = app
+        .client
+        .get(app.url("/v1/admin/models"))
+        .header("authorization", format!("bearer {TOKEN}"));
+    assert_eq!(
+        app.send(lower).await.status,
+        StatusCode::OK,
+        "the scheme is case-insensitive"
+    );
     app.stop().await;
 
     let plain = spawn_app_with(settings()).await;

@@ -42,10 +42,13 @@ impl FromRequestParts<AppState> for Admin {
             // Not registered without a token; refuse anyway if it were.
             return Err(ApiError::Forbidden);
         };
+        // The scheme's name is case-insensitive (RFC 9110 §11.1).
         let presented = parts
             .headers
             .get(header::AUTHORIZATION)
-            .and_then(|v| v.as_bytes().strip_prefix(b"Bearer "))
+            .map(|v| v.as_bytes())
+            .filter(|v| v.len() > 7 && v[..7].eq_ignore_ascii_case(b"bearer "))
+            .map(|v| &v[7..])
             .ok_or(ApiError::Unauthorized)?;
         if token.matches(presented) {
             Ok(Admin)
@@ -96,12 +99,12 @@ impl Upload {
                 app.store.fresh_seed()
             );
             let path = dir.join(name);
-            match tokio::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&path)
-                .await
-            {
+            let mut options = tokio::fs::OpenOptions::new();
+            options.write(true).create_new(true);
+            // Readable by this user alone: the system's temporary directory is shared.
+            #[cfg(unix)]
+            options.mode(0o600);
+            match options.open(&path).await {
                 Ok(file) => return Ok((Upload(path), file)),
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
                 Err(e) => {
@@ -124,8 +127,23 @@ impl Upload {
 /// `--admin-body-limit`), checked as `bftq serve --model` checks a file,
 /// then added: 201, or 200 if a model with its fingerprint is loaded. A
 /// refused file is 422 with the loader's message, and changes nothing.
-async fn models_upload(_: Admin, State(app): State<AppState>, body: Body) -> Result<Response, ApiError> {
+async fn models_upload(
+    _: Admin,
+    State(app): State<AppState>,
+    headers: axum::http::HeaderMap,
+    body: Body,
+) -> Result<Response, ApiError> {
     let limit = app.settings.admin_body_limit;
+    let declared = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit) {
+        return Err(ApiError::PayloadTooLarge);
+    }
+    // One upload at a time: each holds a file on disk and, while it is
+    // checked, the model in memory.
+    let _one = app.models.uploads.lock().await;
     let (upload, mut file) = Upload::create(&app).await?;
     let mut body = body;
     let mut written: u64 = 0;

@@ -54,9 +54,11 @@ async fn episodes_create(
         let episode = app
             .stored("start", app.store.start(body.budget, seed, served.key()))
             .await?;
-        // A switch and a delete of the model between the choice and the
-        // start would leave the episode on a model gone: start it again.
-        if app.catalog().get(served.fingerprint()).is_some() {
+        // A switch and a drop of the model between the choice and the start
+        // would leave the episode on a model gone: it starts again on the
+        // catalog now (the fence pairs with `Shared::drop_if_unused`'s).
+        std::sync::atomic::fence(std::sync::atomic::Ordering::SeqCst);
+        if app.catalog().keeps(served) {
             break episode;
         }
         app.stored("end", app.store.end(episode.episode_id)).await?;

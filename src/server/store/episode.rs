@@ -52,12 +52,15 @@ impl ModelKey {
     }
 
     /// Live episodes on this model in a memory store.
+    /// Sequentially consistent with [`ModelKey::started`]: a drop of the
+    /// model counts, then an episode start checks the catalog (see
+    /// `Shared::drop_if_unused`).
     pub(super) fn live(&self) -> usize {
-        self.live.load(Ordering::Acquire)
+        self.live.load(Ordering::SeqCst)
     }
 
     pub(super) fn started(&self) {
-        self.live.fetch_add(1, Ordering::AcqRel);
+        self.live.fetch_add(1, Ordering::SeqCst);
     }
 
     pub(super) fn stopped(&self) {

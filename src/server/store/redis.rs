@@ -53,6 +53,7 @@ const CREATE: &str = r"
 local t = redis.call('TIME')
 local now = t[1] * 1000 + math.floor(t[2] / 1000)
 redis.call('ZREMRANGEBYSCORE', KEYS[2], '-inf', now)
+redis.call('ZREMRANGEBYSCORE', KEYS[3], '-inf', now)
 if redis.call('ZCARD', KEYS[2]) >= tonumber(ARGV[3]) then return 0 end
 if redis.call('EXISTS', KEYS[1]) == 1 then return -1 end
 redis.call('HSET', KEYS[1], 'e', ARGV[1], 's', '0', 'x', '0')
@@ -539,18 +540,21 @@ impl RedisStore {
 
     /// Ends episode `id`.
     pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
-        // The model's live set is named by the record (this replica's copy,
-        // else Redis's): an episode never changes model.
+        // The model's live set is named by the record (this replica's copy
+        // when no act holds it, else Redis's): an episode never changes
+        // model. A record this build cannot read names none, and the
+        // episode ends all the same.
         let cached = self.stripes[id.shard(LOCK_STRIPES)]
-            .lock()
-            .await
-            .get(&id)
-            .map(|r| r.model_version.clone());
+            .try_lock()
+            .ok()
+            .and_then(|c| c.get(&id).map(|r| r.model_version.clone()));
         let model = match cached {
             Some(model) => model,
-            None => match self.read(id).await? {
-                (_, true) => return Err(StoreError::EpisodeEnded(id)),
-                (record, false) => record.model_version,
+            None => match self.read(id).await {
+                Ok((_, true)) => return Err(StoreError::EpisodeEnded(id)),
+                Ok((record, false)) => record.model_version,
+                Err(StoreError::Corrupt(_)) => String::new(),
+                Err(e) => return Err(e),
             },
         };
         let model_live = self.model_live_key(&model);
