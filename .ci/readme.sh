@@ -89,6 +89,29 @@ bftq experiment fig6 --runs 1 --episodes 100 --transitions 3000 --optimum-spacin
 bftq experiment fig8 --transitions 5000 --out "$work/results" > /dev/null
 ls "$work/results/fig6" "$work/results/fig8" "$work/results-floors/fig6"
 
+echo "--- the quality suite, small (docs/quality.md has the full run's command)"
+bftq experiment suite --worlds 2 --transitions 3000 --episodes 300 --optimum-spacing 0.5 \
+  --budgets 0,0.1,0.3 --seed 2 --out "$work/results" > /dev/null
+python3 - "$work/results/suite/points.json" <<'PY'
+import json, sys
+report = json.load(open(sys.argv[1]))
+rows = report["rows"]
+assert len(rows) == 4 * 3, f"{len(rows)} rows"
+assert {r["method"] for r in rows} == {"bftq-fitted", "bftq-hull", "bftq-floors", "ftq"}
+assert all(len(r["per_world"]) == 2 for r in rows)
+assert len(report["optimum"]) == 2
+opt = report["optimum"]
+for r in rows:
+    costs = [w["cost_mean"] for w in r["per_world"]]
+    j = report["config"]["budgets"].index(r["budget"])
+    gap = sum(o["reward_at_budget"][j] - w["reward_mean"] for o, w in zip(opt, r["per_world"])) / 2
+    # The table's figures are what the per-world results say.
+    assert abs(r["overspend_mean"] - (sum(costs) / 2 - r["budget"])) < 1e-9, r
+    assert abs(r["overspend_worst"] - (max(costs) - r["budget"])) < 1e-9, r
+    assert abs(r["gap_at_budget"] - gap) < 1e-9, r
+print("suite: %d rows, consistent with their worlds" % len(rows))
+PY
+
 echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (docs/quality.md)"
 # The debug build that `cargo test` already made: no release build of the
 # dev-dependencies for it.

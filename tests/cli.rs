@@ -291,6 +291,15 @@ fn bad_input_gives_one_line_with_the_place() {
         "0.5",
     ]);
     assert!(err.contains("truncated"), "{err}");
+    // The suite refuses what it cannot run before running anything.
+    let out = dir.path().to_str().unwrap();
+    for (flag, value) in [("--worlds", "0"), ("--transitions", "0"), ("--optimum-spacing", "0")] {
+        let err = fails(&["experiment", "suite", flag, value, "--out", out]);
+        let field = flag.trim_start_matches("--").replace("optimum-spacing", "optimum");
+        assert!(err.contains(&field), "{flag} {value}: {err}");
+    }
+    let err = fails(&["experiment", "fig6", "--transitions", "100,200", "--out", out]);
+    assert!(err.contains("--transitions takes one number"), "{err}");
 }
 
 #[test]

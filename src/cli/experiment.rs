@@ -1,4 +1,5 @@
-//! `bftq experiment fig6|fig7|fig8`: the paper's experiments, written under a folder.
+//! `bftq experiment fig6|fig7|fig8|suite`: the paper's experiments and the
+//! quality suite, written under a folder.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -7,7 +8,10 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::eval::{ExperimentConfig, MethodPoint, Series, SvgPlot, fig6, fig7, fig8, random_world, trajectories_svg};
+use crate::eval::{
+    ExperimentConfig, MethodPoint, Series, SuiteConfig, SvgPlot, fig6, fig7, fig8, random_world, suite, suite_table,
+    trajectories_svg,
+};
 use crate::optimum::{OptimumParams, OptimumReport};
 use crate::policy::Mode;
 
@@ -20,6 +24,9 @@ pub enum Which {
     Fig7,
     /// Trajectories of BFTQ in one random 10x10 world at β = 0.1, 0.2, 0.6.
     Fig8,
+    /// The quality suite: every method on random 5x5 worlds against each
+    /// world's LP optimum (docs/quality.md).
+    Suite,
 }
 
 /// `bftq experiment`.
@@ -33,12 +40,19 @@ pub struct ExperimentArgs {
     /// Batches (fig6) or worlds (fig7). [default: 9 for fig6, 30 for fig7]
     #[arg(long)]
     pub runs: Option<usize>,
+    /// Worlds of the suite. [default: 10]
+    #[arg(long)]
+    pub worlds: Option<usize>,
+    /// The suite's budgets, comma-separated. [default: 0,0.05,0.1,0.2,0.3]
+    #[arg(long, value_delimiter = ',')]
+    pub budgets: Option<Vec<f64>>,
     /// Test episodes per budget or λ. [default: 1000]
     #[arg(long)]
     pub episodes: Option<usize>,
-    /// Transitions per batch. [default: 15000 for fig6, 20000 for fig7 and fig8]
-    #[arg(long)]
-    pub transitions: Option<usize>,
+    /// Transitions per batch; the suite takes several, comma-separated.
+    /// [default: 15000 for fig6, 20000 for fig7 and fig8, 15000,100000 for the suite]
+    #[arg(long, value_delimiter = ',')]
+    pub transitions: Option<Vec<usize>>,
     /// Trees of the extra-trees ensembles. [default: 10]
     #[arg(long)]
     pub trees: Option<usize>,
@@ -68,7 +82,7 @@ pub struct ExperimentArgs {
 fn config(a: &ExperimentArgs) -> ExperimentConfig {
     let mut cfg = match a.which {
         Which::Fig6 => ExperimentConfig::fig6(),
-        Which::Fig7 | Which::Fig8 => ExperimentConfig::fig7(),
+        Which::Fig7 | Which::Fig8 | Which::Suite => ExperimentConfig::fig7(),
     };
     if let Some(v) = a.runs {
         cfg.runs = v;
@@ -76,8 +90,8 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     if let Some(v) = a.episodes {
         cfg.episodes = v;
     }
-    if let Some(v) = a.transitions {
-        cfg.transitions = v;
+    if let Some(v) = a.transitions.as_ref().and_then(|t| t.first()) {
+        cfg.transitions = *v;
     }
     if let Some(v) = a.trees {
         cfg.train.regressor.trees = v;
@@ -107,8 +121,73 @@ fn bar(len: usize, what: &str) -> ProgressBar {
     bar
 }
 
+/// The suite's settings from the flags.
+fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
+    let mut cfg = SuiteConfig {
+        seed: a.seed,
+        optimum_spacing: a.optimum_spacing,
+        ..SuiteConfig::default()
+    };
+    if let Some(v) = a.worlds {
+        cfg.worlds = v;
+    }
+    if let Some(v) = &a.transitions {
+        cfg.transitions = v.clone();
+    }
+    if let Some(v) = a.episodes {
+        cfg.episodes = v;
+        cfg.optimum_episodes = v;
+    }
+    if let Some(v) = &a.budgets {
+        cfg.budgets = v.clone();
+    }
+    if let Some(v) = &a.floors {
+        cfg.floors = v.clone();
+    }
+    if let Some(v) = a.trees {
+        cfg.train.regressor.trees = v;
+    }
+    if let Some(v) = a.min_leaf {
+        cfg.train.regressor.min_leaf = v;
+    }
+    if let Some(v) = a.cross_fit {
+        cfg.train.cross_fit = v;
+    }
+    cfg
+}
+
+/// `bftq experiment suite`: `DIR/suite/points.json` and `table.md`.
+fn run_suite(a: &ExperimentArgs) -> Result<()> {
+    let cfg = suite_config(a);
+    anyhow::ensure!(
+        a.optimum_spacing > 0.0,
+        "the suite needs the optimum: --optimum-spacing > 0"
+    );
+    let dir = a.out.join("suite");
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let steps = cfg.worlds * (cfg.transitions.len() + 1);
+    let progress = bar(steps, "worlds x (optimum + batches)");
+    let mut tick = |done: usize, _all: usize| progress.set_position(done as u64);
+    let report = suite(&cfg, &mut tick)?;
+    progress.finish();
+    write_json(&dir.join("points.json"), &report)?;
+    let table = suite_table(&report);
+    write(&dir.join("table.md"), table.as_bytes())?;
+    say!("{}", table.trim_end());
+    eprintln!("wrote {}", dir.display());
+    Ok(())
+}
+
 /// Runs the experiment and writes its files.
 pub fn run(a: ExperimentArgs) -> Result<()> {
+    if a.which == Which::Suite {
+        return run_suite(&a);
+    }
+    anyhow::ensure!(
+        a.transitions.as_ref().is_none_or(|t| t.len() == 1),
+        "--transitions takes one number for {:?} (several for the suite)",
+        a.which
+    );
     let cfg = config(&a);
     anyhow::ensure!(
         cfg.runs >= 1 && cfg.episodes >= 1 && cfg.transitions >= 1,
@@ -164,6 +243,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             write(&dir.join("table.md"), &table)?;
             say!("{}", String::from_utf8_lossy(&table).trim_end());
         }
+        Which::Suite => unreachable_suite()?,
         Which::Fig8 => {
             let world = random_world(10, cfg.seed);
             write(&dir.join("world.json"), world.to_json_pretty().as_bytes())?;
@@ -186,6 +266,11 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
     }
     eprintln!("wrote {}", dir.display());
     Ok(())
+}
+
+/// The suite returns before the figures' match.
+fn unreachable_suite() -> Result<()> {
+    anyhow::bail!("the suite is run by run_suite")
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {

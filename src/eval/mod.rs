@@ -8,9 +8,13 @@
 mod experiment;
 mod plot;
 mod rollout;
+mod suite;
 mod world_plot;
 
 pub use experiment::{ExperimentConfig, MethodPoint, Tick, fig6, fig7, fig8, random_world};
 pub use plot::{Series, SvgPlot};
 pub use rollout::{BudgetResult, Episode, StepRecord, WORLD_STREAM, episode_seed, evaluate, rollout};
+pub use suite::{
+    SUITE_METHODS, SuiteConfig, SuiteReport, SuiteRow, WorldOptimum, reward_at_cost, suite, suite_table, suite_world,
+};
 pub use world_plot::trajectories_svg;
