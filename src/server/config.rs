@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use clap::Args;
 
+use super::decision_log::LogSettings;
 use super::domain::AdminToken;
 use super::models::{ModelSet, ModelSource};
 use super::store::StoreSpec;
@@ -68,6 +69,17 @@ pub struct ServeArgs {
     /// Prefix of the store's Redis keys, so that services can share one Redis.
     #[arg(long, env = "BFTQ_STORE_PREFIX", default_value = "bftq")]
     pub store_prefix: String,
+    /// Append every decision and feedback to JSON-lines files in this
+    /// directory (created if missing), for `bftq logs to-batch`.
+    #[arg(long, env = "BFTQ_DECISION_LOG", value_name = "DIR")]
+    pub decision_log: Option<PathBuf>,
+    /// Size in bytes at which a decision-log file is closed and the next one opened.
+    #[arg(long, env = "BFTQ_DECISION_LOG_MAX_BYTES", default_value_t = 64 << 20)]
+    pub decision_log_max_bytes: u64,
+    /// Decision-log entries waiting to be written at most; more are dropped
+    /// (counted in bftq_decision_log_dropped_total), never waited for.
+    #[arg(long, env = "BFTQ_DECISION_LOG_QUEUE", default_value_t = 65_536)]
+    pub decision_log_queue: usize,
     /// Tokio worker threads [default: the number of CPUs].
     #[arg(long, env = "BFTQ_WORKERS")]
     pub workers: Option<usize>,
@@ -98,6 +110,8 @@ pub struct Settings {
     pub admin_body_limit: u64,
     /// Time an admin request may take.
     pub admin_timeout: Duration,
+    /// The decision log; none: decisions are not logged.
+    pub decision_log: Option<LogSettings>,
 }
 
 impl Default for Settings {
@@ -116,6 +130,7 @@ impl Default for Settings {
             admin_token: None,
             admin_body_limit: 1 << 30,
             admin_timeout: Duration::from_secs(600),
+            decision_log: None,
         }
     }
 }
@@ -222,6 +237,11 @@ impl Config {
             admin_token,
             admin_body_limit: args.admin_body_limit,
             admin_timeout: Duration::from_secs(args.admin_timeout),
+            decision_log: args.decision_log.map(|dir| LogSettings {
+                dir,
+                max_file_bytes: args.decision_log_max_bytes,
+                queue: args.decision_log_queue,
+            }),
         };
         settings.check()?;
         let bind_error = |source| ServerError::Bind {

@@ -13,6 +13,8 @@
 //! | `timeout` | 408 | the request, reading its body included, took longer than `--request-timeout` | `{"timeout_seconds"}` |
 //! | `episode_ended` | 409 | acting on or deleting an episode that was ended (`DELETE`) | `{"episode_id"}` |
 //! | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one (same state) | `{"expected", "found"}` |
+//! | `step_not_acted` | 409 | feedback for a step the episode has not acted yet | `{"step", "next_step"}` |
+//! | `feedback_conflict` | 409 | feedback for a step that has feedback with other values | `{"step"}` |
 //! | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
 //! | `invalid_value` | 422 | valid JSON, invalid values | `{"field", "path"}` |
 //! | `model_mismatch` | 409 | the episode was started on a model this server has not loaded | `{"episode_model", "served_model", "loaded_models"}` (the active model, every model loaded) |
@@ -64,6 +66,10 @@ pub enum ApiError {
     EpisodeEnded(EpisodeId),
     #[error("{message}")]
     StepConflict { expected: u64, found: u64, message: String },
+    #[error("step {step} has not been acted yet: the next step to act is {next}")]
+    NotActed { step: u64, next: u64 },
+    #[error("step {0} already has feedback with other values")]
+    FeedbackConflict(u64),
     #[error("the request body is too large")]
     PayloadTooLarge,
     #[error("invalid {}: {message}", path.as_deref().unwrap_or("request body"))]
@@ -123,6 +129,8 @@ impl ApiError {
             ApiError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::EpisodeEnded(_)
             | ApiError::StepConflict { .. }
+            | ApiError::NotActed { .. }
+            | ApiError::FeedbackConflict(_)
             | ApiError::ModelMismatch { .. }
             | ApiError::ModelInUse { .. } => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
@@ -148,6 +156,8 @@ impl ApiError {
             ApiError::Timeout(_) => "timeout",
             ApiError::EpisodeEnded(_) => "episode_ended",
             ApiError::StepConflict { .. } => "step_conflict",
+            ApiError::NotActed { .. } => "step_not_acted",
+            ApiError::FeedbackConflict(_) => "feedback_conflict",
             ApiError::PayloadTooLarge => "payload_too_large",
             ApiError::InvalidValue { .. } => "invalid_value",
             ApiError::TooManyEpisodes(_) => "too_many_episodes",
@@ -171,6 +181,8 @@ impl ApiError {
             ApiError::Timeout(seconds) => json!({ "timeout_seconds": seconds }),
             ApiError::EpisodeEnded(id) => json!({ "episode_id": id }),
             ApiError::StepConflict { expected, found, .. } => json!({ "expected": expected, "found": found }),
+            ApiError::NotActed { step, next } => json!({ "step": step, "next_step": next }),
+            ApiError::FeedbackConflict(step) => json!({ "step": step }),
             ApiError::InvalidValue { field, path, .. } => json!({ "field": field, "path": path }),
             ApiError::TooManyEpisodes(max) => json!({ "max_episodes": max }),
             ApiError::ModelMismatch {
@@ -250,6 +262,8 @@ impl From<StoreError> for ApiError {
                 found,
                 message,
             },
+            StoreError::NotActed { step, next } => ApiError::NotActed { step, next },
+            StoreError::FeedbackConflict { step } => ApiError::FeedbackConflict(step),
             StoreError::TooManyEpisodes(max) => ApiError::TooManyEpisodes(max),
             StoreError::ModelMismatch {
                 episode,

@@ -10,7 +10,13 @@
 //! | `bftq_clamped_budgets_total` | counter | `model` | decisions whose budget was above the model's grid |
 //! | `bftq_model_info` | gauge | `fingerprint`, `algorithm`, `mode` | 1 while the model is loaded, 0 once dropped |
 //! | `bftq_model_share` | gauge | `fingerprint` | the share of new episodes the model gets (1 − the canary's share for the active model) |
-//! | `bftq_store_call_duration_seconds` | histogram | `op`, `store` | seconds per episode-store call (`start`, `act`, `get`, `end`, `live`, `ready`) |
+//! | `bftq_episodes_completed_total` | counter | `model` | episodes ended by a feedback with `done` |
+//! | `bftq_episodes_over_budget_total` | counter | `model` | of those, the episodes whose reported cost exceeded their starting budget |
+//! | `bftq_episode_overspend` | histogram | `model` | reported cost − starting budget of each episode ended by feedback |
+//! | `bftq_decision_log_lines_total` | counter | `kind` (`decision`, `feedback`) | lines written to the decision log |
+//! | `bftq_decision_log_dropped_total` | counter | | decision-log entries dropped (its queue full) |
+//! | `bftq_decision_log_errors_total` | counter | | decision-log writes that failed (the line is lost) |
+//! | `bftq_store_call_duration_seconds` | histogram | `op`, `store` | seconds per episode-store call (`start`, `act`, `get`, `end`, `feedback`, `live`, `ready`) |
 //! | `bftq_store_errors_total` | counter | `kind` | store failures: `unavailable`, `corrupt` |
 //!
 //! `route` is the matched path template (`/v1/episodes/{id}/act`), never the
@@ -49,11 +55,17 @@ const INFEASIBLE: &str = "bftq_infeasible_decisions_total";
 const CLAMPED: &str = "bftq_clamped_budgets_total";
 const MODEL_INFO: &str = "bftq_model_info";
 const MODEL_SHARE: &str = "bftq_model_share";
+const COMPLETED: &str = "bftq_episodes_completed_total";
+const OVER_BUDGET: &str = "bftq_episodes_over_budget_total";
+const OVERSPEND: &str = "bftq_episode_overspend";
+const LOG_LINES: &str = "bftq_decision_log_lines_total";
+const LOG_DROPPED: &str = "bftq_decision_log_dropped_total";
+const LOG_ERRORS: &str = "bftq_decision_log_errors_total";
 const STORE_DURATION: &str = "bftq_store_call_duration_seconds";
 const STORE_ERRORS: &str = "bftq_store_errors_total";
 
 /// The episode store's calls, as `bftq_store_call_duration_seconds` labels them.
-pub(crate) const STORE_OPS: [&str; 6] = ["start", "act", "get", "end", "live", "ready"];
+pub(crate) const STORE_OPS: [&str; 7] = ["start", "act", "get", "end", "feedback", "live", "ready"];
 /// The store failures `bftq_store_errors_total` counts (the others are
 /// answers: an unknown episode, a step conflict...).
 const STORE_ERROR_KINDS: [&str; 2] = ["unavailable", "corrupt"];
@@ -62,6 +74,12 @@ const STORE_ERROR_KINDS: [&str; 2] = ["unavailable", "corrupt"];
 /// µs, a request held by a slow client up to the timeout.
 const BUCKETS: &[f64] = &[
     0.000_05, 0.000_1, 0.000_25, 0.000_5, 0.001, 0.002_5, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
+];
+
+/// Upper bounds of the overspend buckets (cost − budget): symmetric around
+/// 0, finer near it, where a budget is met or just missed.
+const OVERSPEND_BUCKETS: &[f64] = &[
+    -1.0, -0.5, -0.2, -0.1, -0.05, -0.02, -0.01, 0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0,
 ];
 
 const METHODS: [&str; 10] = [
@@ -86,6 +104,9 @@ pub(crate) struct ModelSeries {
     decisions: Vec<Counter>,
     infeasible: Counter,
     clamped: Counter,
+    completed: Counter,
+    over_budget: Counter,
+    overspend: Histogram,
     info: Gauge,
     share: Gauge,
 }
@@ -101,6 +122,18 @@ impl ModelSeries {
         }
         if decision.budget_clamped {
             self.clamped.increment(1);
+        }
+    }
+
+    /// Counts an episode its controller ended by feedback.
+    pub(crate) fn completed(&self, outcome: &super::store::Outcome) {
+        self.completed.increment(1);
+        if let Some(budget) = outcome.budget {
+            let over = outcome.cost - budget;
+            self.overspend.record(over);
+            if over > 1e-12 {
+                self.over_budget.increment(1);
+            }
         }
     }
 
@@ -149,6 +182,7 @@ impl Metrics {
         let recorder = PrometheusBuilder::new()
             .set_buckets_for_metric(Matcher::Full(DURATION.to_string()), BUCKETS)
             .and_then(|b| b.set_buckets_for_metric(Matcher::Full(STORE_DURATION.to_string()), BUCKETS))
+            .and_then(|b| b.set_buckets_for_metric(Matcher::Full(OVERSPEND.to_string()), OVERSPEND_BUCKETS))
             .map_err(|e| ServerError::Config(format!("cannot set up the metrics: {e}")))?
             .build_recorder();
         describe(&recorder);
@@ -212,10 +246,28 @@ impl Metrics {
                 .collect(),
             infeasible: counter(INFEASIBLE, vec![]),
             clamped: counter(CLAMPED, vec![]),
+            completed: counter(COMPLETED, vec![]),
+            over_budget: counter(OVER_BUDGET, vec![]),
+            overspend: self
+                .recorder
+                .register_histogram(&Key::from_parts(OVERSPEND, vec![model()]), &METADATA),
             info,
             share: self
                 .recorder
                 .register_gauge(&Key::from_parts(MODEL_SHARE, share), &METADATA),
+        }
+    }
+
+    /// The decision log's series.
+    pub(crate) fn log_series(&self) -> super::decision_log::LogSeries {
+        let counter = |name: &'static str, labels: Vec<Label>| {
+            self.recorder
+                .register_counter(&Key::from_parts(name, labels), &METADATA)
+        };
+        super::decision_log::LogSeries {
+            written: ["decision", "feedback"].map(|k| counter(LOG_LINES, vec![Label::new("kind", k)])),
+            dropped: counter(LOG_DROPPED, vec![]),
+            errors: counter(LOG_ERRORS, vec![]),
         }
     }
 
@@ -295,7 +347,37 @@ impl Metrics {
 }
 
 fn describe(recorder: &PrometheusRecorder) {
-    let help: [(&'static str, Option<Unit>, &'static str); 10] = [
+    let help: [(&'static str, Option<Unit>, &'static str); 16] = [
+        (
+            COMPLETED,
+            Some(Unit::Count),
+            "Episodes ended by a feedback with done, by model.",
+        ),
+        (
+            OVER_BUDGET,
+            Some(Unit::Count),
+            "Episodes ended by feedback whose reported cost exceeded their starting budget, by model.",
+        ),
+        (
+            OVERSPEND,
+            None,
+            "Reported cost minus starting budget of the episodes ended by feedback, by model.",
+        ),
+        (
+            LOG_LINES,
+            Some(Unit::Count),
+            "Lines written to the decision log, by kind.",
+        ),
+        (
+            LOG_DROPPED,
+            Some(Unit::Count),
+            "Decision-log entries dropped because its queue was full.",
+        ),
+        (
+            LOG_ERRORS,
+            Some(Unit::Count),
+            "Decision-log writes that failed (the line is lost; see the server's log).",
+        ),
         (
             REQUESTS,
             Some(Unit::Count),
@@ -349,7 +431,7 @@ fn describe(recorder: &PrometheusRecorder) {
     ];
     for (name, unit, text) in help {
         let name = KeyName::from_const_str(name);
-        if name.as_str() == DURATION || name.as_str() == STORE_DURATION {
+        if [DURATION, STORE_DURATION, OVERSPEND].contains(&name.as_str()) {
             recorder.describe_histogram(name, unit, text.into());
         } else if [LIVE, MODEL_INFO, MODEL_SHARE].contains(&name.as_str()) {
             recorder.describe_gauge(name, unit, text.into());

@@ -29,6 +29,7 @@
 mod answer;
 mod config;
 mod deadline;
+mod decision_log;
 mod domain;
 mod error;
 mod extract;
@@ -41,6 +42,7 @@ mod state;
 mod store;
 
 pub use config::{ServeArgs, ServerError, Settings, embedded_model};
+pub use decision_log::LogSettings;
 pub use domain::{AdminToken, Budget, EpisodeId, InvalidBudget, InvalidEpisodeId};
 pub use error::ApiError;
 pub use extract::Json;
@@ -48,8 +50,8 @@ pub use lifecycle::ReloadReport;
 pub use models::{ModelSet, ModelSource};
 pub use state::{AppState, Shared};
 pub use store::{
-    Acted, Clock, Decide, EpisodeStore, EpisodeView, Episodes, ManualClock, ModelKey, RedisStore, StoreConfig,
-    StoreError, StoreSpec, SystemClock,
+    Acted, Clock, Decide, EpisodeStore, EpisodeView, Episodes, FedBack, Feedback, ManualClock, ModelKey, Outcome,
+    RedisStore, StoreConfig, StoreError, StoreSpec, SystemClock,
 };
 
 use std::future::{Future, IntoFuture};
@@ -145,13 +147,14 @@ fn reload_on_hangup(state: AppState) -> Result<tokio::task::JoinHandle<()>, Serv
 
 /// Serves `state` on `listener` until `shutdown` completes, then stops
 /// accepting, lets requests in flight finish (for at most the request
-/// timeout and a second) and returns.
+/// timeout and a second), writes out the decision log and returns.
 pub async fn run(
     listener: tokio::net::TcpListener,
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     let sweeper = tokio::spawn(sweep_forever(state.clone()));
+    let state_for_close = state.clone();
     let upkeep = tokio::spawn(metrics_upkeep_forever(state.clone()));
     let grace = state.settings().request_timeout + std::time::Duration::from_secs(1);
     let (started_tx, started_rx) = tokio::sync::oneshot::channel::<()>();
@@ -180,6 +183,9 @@ pub async fn run(
     };
     sweeper.abort();
     upkeep.abort();
+    // Every answered decision is queued by now: write them out.
+    let closing = state_for_close.clone();
+    let _ = tokio::task::spawn_blocking(move || closing.close_decision_log()).await;
     result
 }
 

@@ -187,6 +187,11 @@ impl Served {
         self.series.decided(decision);
     }
 
+    /// Counts an episode of this model ended by feedback.
+    pub(crate) fn completed(&self, outcome: &crate::server::store::Outcome) {
+        self.series.completed(outcome);
+    }
+
     /// What the admin API and `GET /v1/model` say of it.
     pub(crate) fn entry(&self, catalog: &Catalog) -> ModelEntry<'_> {
         let policy = self.policy();

@@ -12,6 +12,7 @@ pub(crate) const ROUTES: &[(&str, &str)] = &[
     ("POST", "/v1/episodes/{id}/act"),
     ("GET", "/v1/episodes/{id}"),
     ("DELETE", "/v1/episodes/{id}"),
+    ("POST", "/v1/episodes/{id}/feedback"),
     ("POST", "/v1/act"),
 ];
 

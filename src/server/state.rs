@@ -5,6 +5,7 @@ use std::ops::Deref;
 use std::sync::Arc;
 
 use super::config::{ServerError, Settings};
+use super::decision_log::{DecisionLog, Entry};
 use super::metrics::Metrics;
 use super::models::{Catalog, ModelSet, Models};
 use super::store::{Clock, EpisodeStore, Episodes, StoreConfig, StoreError, StoreSpec, SystemClock};
@@ -20,6 +21,8 @@ pub struct Shared {
     pub(crate) store: Episodes,
     pub(crate) settings: Settings,
     pub(crate) metrics: Arc<Metrics>,
+    /// `--decision-log`.
+    pub(crate) log: Option<DecisionLog>,
 }
 
 impl Deref for AppState {
@@ -73,11 +76,17 @@ impl AppState {
         }
         let metrics = Metrics::new(&paths, &settings.mode.to_string(), store.kind())?;
         let models = Models::new(models, settings.mode, &metrics)?;
+        let log = settings
+            .decision_log
+            .as_ref()
+            .map(|s| DecisionLog::open(s, metrics.log_series()))
+            .transpose()?;
         Ok(AppState(Arc::new(Shared {
             models,
             store,
             settings,
             metrics: Arc::new(metrics),
+            log,
         })))
     }
 }
@@ -115,6 +124,23 @@ impl Shared {
     /// The server's settings.
     pub fn settings(&self) -> &Settings {
         &self.settings
+    }
+
+    /// Writes out the decision log and stops its writer (later decisions
+    /// are not logged); blocks until done. [`super::run`] calls it after the
+    /// last answer; a program serving [`super::app`] itself calls it when
+    /// it stops.
+    pub fn close_decision_log(&self) {
+        if let Some(log) = &self.log {
+            log.close();
+        }
+    }
+
+    /// Hands an entry to the decision log, if there is one.
+    pub(crate) fn log(&self, entry: impl FnOnce() -> Entry) {
+        if let Some(log) = &self.log {
+            log.record(entry());
+        }
     }
 
     /// The episode store.

@@ -6,7 +6,10 @@ use serde::Deserialize;
 
 use super::Route;
 use crate::policy::Stepper;
+use std::time::SystemTime;
+
 use crate::server::answer::DecisionAnswer;
+use crate::server::decision_log::{DecisionEntry, Entry};
 use crate::server::domain::{Budget, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
@@ -56,5 +59,18 @@ async fn act_stateless(
         .decide(policy, &body.state, app.settings.mode)?;
     served.decided(&decision);
     let answer = DecisionAnswer::stateless(budget, seed, &decision, served.fingerprint());
-    Ok(extract::Json(answer).into_response())
+    let answer = extract::Json(answer).into_response();
+    app.log(|| {
+        Entry::Decision(DecisionEntry {
+            time: SystemTime::now(),
+            episode_id: None,
+            step: 0,
+            model_version: served.fingerprint().clone(),
+            state: body.state,
+            budget,
+            seed,
+            decision,
+        })
+    });
+    Ok(answer)
 }

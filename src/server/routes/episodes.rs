@@ -8,11 +8,13 @@ use serde::Deserialize;
 use super::Route;
 use crate::policy::Stepper;
 use crate::server::answer::{DecisionAnswer, EpisodeAnswer};
+use crate::server::decision_log::{DecisionEntry, Entry, FeedbackEntry};
 use crate::server::domain::{Budget, EpisodeId, Whole};
 use crate::server::error::ApiError;
 use crate::server::extract;
 use crate::server::state::AppState;
-use crate::server::store::StoreError;
+use crate::server::store::{Feedback, StoreError};
+use std::time::SystemTime;
 
 pub(super) fn routes() -> Vec<Route> {
     vec![
@@ -20,6 +22,7 @@ pub(super) fn routes() -> Vec<Route> {
         Route::post("/v1/episodes/{id}/act", episodes_act),
         Route::get("/v1/episodes/{id}", episodes_get),
         Route::delete("/v1/episodes/{id}", episodes_delete),
+        Route::post("/v1/episodes/{id}/feedback", episodes_feedback),
     ]
 }
 
@@ -98,13 +101,93 @@ async fn episodes_act(
     let acted = app
         .stored("act", app.store.act(id, &body.state, body.step.map(|s| s.0), decide))
         .await?;
+    let answer = extract::Json(DecisionAnswer::episode(id, &acted)).into_response();
     // A retried step is the same decision again, not a new one.
-    if !acted.retry
-        && let Some(served) = catalog.get(&acted.model_version)
-    {
-        served.decided(&acted.decision);
+    if !acted.retry {
+        if let Some(served) = catalog.get(&acted.model_version) {
+            served.decided(&acted.decision);
+        }
+        app.log(|| {
+            Entry::Decision(DecisionEntry {
+                time: SystemTime::now(),
+                episode_id: Some(id),
+                step: acted.step,
+                model_version: acted.model_version,
+                state: body.state,
+                budget: acted.budget,
+                seed: acted.seed,
+                decision: acted.decision,
+            })
+        });
     }
-    Ok(extract::Json(DecisionAnswer::episode(id, &acted)).into_response())
+    Ok(answer)
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FeedbackBody {
+    /// The step played, one already acted.
+    step: Whole,
+    reward: f64,
+    cost: f64,
+    /// The state the step led to.
+    next_state: Option<Vec<f64>>,
+    /// The episode ended with this step.
+    #[serde(default)]
+    done: bool,
+}
+
+/// 204: what the controller observed after playing a step. The same
+/// feedback again is a 204 that changes nothing; `done` ends the episode.
+async fn episodes_feedback(
+    State(app): State<AppState>,
+    id: EpisodeId,
+    extract::Json(body): extract::Json<FeedbackBody>,
+) -> Result<StatusCode, ApiError> {
+    if body.cost < 0.0 {
+        return Err(ApiError::invalid(
+            "cost",
+            None,
+            format!("a cost is at least 0, not {}", body.cost),
+        ));
+    }
+    let catalog = app.catalog();
+    if let (Some(next), Some(dim)) = (&body.next_state, catalog.state_dim())
+        && next.len() != dim
+    {
+        return Err(ApiError::invalid(
+            "next_state",
+            None,
+            format!("expected {dim} numbers (the model's state), got {}", next.len()),
+        ));
+    }
+    let feedback = Feedback {
+        step: body.step.0,
+        reward: body.reward,
+        cost: body.cost,
+        next_state: body.next_state,
+        done: body.done,
+    };
+    let fed = app.stored("feedback", app.store.feedback(id, &feedback)).await?;
+    if fed.repeat {
+        return Ok(StatusCode::NO_CONTENT);
+    }
+    if let (Some(outcome), Some(served)) = (&fed.ended, catalog.get(&fed.model_version)) {
+        served.completed(outcome);
+    }
+    app.log(|| {
+        Entry::Feedback(FeedbackEntry {
+            time: SystemTime::now(),
+            episode_id: id,
+            step: feedback.step,
+            model_version: fed.model_version,
+            reward: feedback.reward,
+            cost: feedback.cost,
+            next_state: feedback.next_state,
+            done: feedback.done,
+        })
+    });
+    Ok(StatusCode::NO_CONTENT)
 }
 
 async fn episodes_get(State(app): State<AppState>, id: EpisodeId) -> Result<Response, ApiError> {

@@ -80,6 +80,8 @@ pub struct Acted {
     pub retry: bool,
     /// The fingerprint of the model the episode runs on (which decided).
     pub model_version: Arc<str>,
+    /// The episode's seed (the draw of step `k` is stream `k` of it).
+    pub seed: u64,
 }
 
 impl Acted {
@@ -87,6 +89,7 @@ impl Acted {
         Acted {
             budget: before.budget(),
             step: before.step(),
+            seed: before.seed(),
             decision,
             retry: false,
             model_version,
@@ -99,6 +102,64 @@ impl Acted {
             ..Acted::advanced(before, decision, model_version)
         }
     }
+}
+
+/// What a controller reports of a step it played
+/// (`POST /v1/episodes/{id}/feedback`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Feedback {
+    /// The step played (0-based), one already acted.
+    pub step: u64,
+    pub reward: f64,
+    pub cost: f64,
+    /// The state the step led to, when the controller gives it.
+    pub next_state: Option<Vec<f64>>,
+    /// The episode ended with this step: the feedback ends it.
+    pub done: bool,
+}
+
+impl Feedback {
+    /// A digest of the values, by their bits: the same feedback again has
+    /// the same one (never 0, which marks a step without feedback).
+    pub fn digest(&self) -> u64 {
+        let mut h = crate::hash::Fnv64::default();
+        h.write(&self.step.to_le_bytes());
+        h.write_f64(self.reward);
+        h.write_f64(self.cost);
+        match &self.next_state {
+            None => h.write(&[0]),
+            Some(s) => {
+                h.write(&[1]);
+                h.write(&(s.len() as u64).to_le_bytes());
+                s.iter().for_each(|x| h.write_f64(*x));
+            }
+        }
+        h.write(&[u8::from(self.done)]);
+        h.finish().max(1)
+    }
+}
+
+/// What a feedback did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FedBack {
+    /// The same feedback for this step again: nothing changed.
+    pub repeat: bool,
+    /// The fingerprint of the episode's model.
+    pub model_version: Arc<str>,
+    /// Set when this feedback ended the episode (`done`).
+    pub ended: Option<Outcome>,
+}
+
+/// An episode's totals when its controller ended it by feedback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// The budget the episode started with (none: an episode created by an
+    /// older build, which did not keep it).
+    pub budget: Option<f64>,
+    /// The sums of the rewards and costs reported (undiscounted, as
+    /// `bftq eval` counts them).
+    pub reward: f64,
+    pub cost: f64,
 }
 
 /// What decides an act: given the fingerprint of the episode's model and
@@ -173,6 +234,12 @@ pub(super) struct Episode {
     /// entry just before must not use it.
     pub(super) gone: bool,
     last: Option<Last>,
+    /// The budget it started with.
+    budget0: f64,
+    /// The digest of each step's feedback (0: none yet), by step.
+    fed: Vec<u64>,
+    reward: f64,
+    cost: f64,
 }
 
 impl Episode {
@@ -186,6 +253,49 @@ impl Episode {
             ended: false,
             gone: false,
             last: None,
+            budget0: stepper.budget(),
+            fed: Vec::new(),
+            reward: 0.0,
+            cost: 0.0,
+        }
+    }
+
+    /// Takes the feedback of an acted step: the same again is a repeat that
+    /// changes nothing (even once ended); other values for a step that has
+    /// one are a conflict. Returns whether it is a repeat; the caller ends
+    /// the episode when `done` (see [`Episode::outcome`]).
+    pub(super) fn feedback(&mut self, id: EpisodeId, fb: &Feedback, now: Instant) -> Result<bool, StoreError> {
+        let digest = fb.digest();
+        let step = usize::try_from(fb.step).ok();
+        match step.and_then(|k| self.fed.get(k)) {
+            Some(&d) if d == digest => return Ok(true),
+            Some(&d) if d != 0 => return Err(StoreError::FeedbackConflict { step: fb.step }),
+            _ => {}
+        }
+        if self.ended {
+            return Err(StoreError::EpisodeEnded(id));
+        }
+        let next = self.stepper.step();
+        let k = match step {
+            Some(k) if fb.step < next => k,
+            _ => return Err(StoreError::NotActed { step: fb.step, next }),
+        };
+        if self.fed.len() <= k {
+            self.fed.resize(k + 1, 0);
+        }
+        self.fed[k] = digest;
+        self.reward += fb.reward;
+        self.cost += fb.cost;
+        self.touch(now);
+        Ok(false)
+    }
+
+    /// The totals reported so far.
+    pub(super) fn outcome(&self) -> Outcome {
+        Outcome {
+            budget: Some(self.budget0),
+            reward: self.reward,
+            cost: self.cost,
         }
     }
 

@@ -12,6 +12,12 @@ pub enum StoreError {
     EpisodeEnded(EpisodeId),
     #[error("{message}")]
     StepConflict { expected: u64, found: u64, message: String },
+    /// Feedback for a step the episode has not played yet.
+    #[error("step {step} has not been acted yet: the next step to act is {next}")]
+    NotActed { step: u64, next: u64 },
+    /// Feedback for a step that has other feedback already.
+    #[error("step {step} already has feedback with other values")]
+    FeedbackConflict { step: u64 },
     #[error("too many live episodes (at most {0})")]
     TooManyEpisodes(usize),
     /// The episode runs on a model this server has not loaded.
@@ -43,6 +49,8 @@ impl StoreError {
             StoreError::UnknownEpisode(_) => "unknown_episode",
             StoreError::EpisodeEnded(_) => "episode_ended",
             StoreError::StepConflict { .. } => "step_conflict",
+            StoreError::NotActed { .. } => "step_not_acted",
+            StoreError::FeedbackConflict { .. } => "feedback_conflict",
             StoreError::TooManyEpisodes(_) => "too_many_episodes",
             StoreError::ModelMismatch { .. } => "model_mismatch",
             StoreError::Unavailable(_) => "unavailable",

@@ -27,7 +27,7 @@ mod error;
 mod redis;
 
 pub use clock::{Clock, ManualClock, SystemClock};
-pub use episode::{Acted, Decide, EpisodeView, ModelKey};
+pub use episode::{Acted, Decide, EpisodeView, FedBack, Feedback, ModelKey, Outcome};
 pub use error::StoreError;
 pub use redis::RedisStore;
 
@@ -182,6 +182,15 @@ impl Episodes {
         match self {
             Episodes::Memory(s) => s.end(id),
             Episodes::Redis(s) => s.end(id).await,
+        }
+    }
+
+    /// Takes the feedback of a step of episode `id` (see
+    /// [`EpisodeStore::feedback`]).
+    pub async fn feedback(&self, id: EpisodeId, feedback: &Feedback) -> Result<FedBack, StoreError> {
+        match self {
+            Episodes::Memory(s) => s.feedback(id, feedback),
+            Episodes::Redis(s) => s.feedback(id, feedback).await,
         }
     }
 
@@ -344,19 +353,44 @@ impl EpisodeStore {
             if ep.ended {
                 return Err(StoreError::EpisodeEnded(id));
             }
-            ep.end(now);
-            self.live.fetch_sub(1, Ordering::AcqRel);
-            ep.model().stopped();
-            let max = self.config.max_episodes;
-            if self
-                .ended
-                .fetch_update(Ordering::AcqRel, Ordering::Acquire, |c| (c < max).then_some(c + 1))
-                .is_err()
-            {
-                ep.gone = true; // no room to remember it
-            }
+            self.finish(ep, now);
             Ok(())
         })
+    }
+
+    /// Takes the feedback of step `feedback.step` of episode `id`: the step
+    /// must have been acted; the same feedback again changes nothing (a
+    /// repeat, even after the episode ended); other values for a step with
+    /// feedback are a conflict; `done` ends the episode.
+    pub fn feedback(&self, id: EpisodeId, feedback: &Feedback) -> Result<FedBack, StoreError> {
+        self.with_episode(id, |ep, now| {
+            let repeat = ep.feedback(id, feedback, now)?;
+            let ended = (!repeat && feedback.done).then(|| {
+                self.finish(ep, now);
+                ep.outcome()
+            });
+            Ok(FedBack {
+                repeat,
+                model_version: ep.model().fingerprint().clone(),
+                ended,
+            })
+        })
+    }
+
+    /// Ends a live episode: its slot freed, kept as ended while there is
+    /// room.
+    fn finish(&self, ep: &mut Episode, now: Instant) {
+        ep.end(now);
+        self.live.fetch_sub(1, Ordering::AcqRel);
+        ep.model().stopped();
+        let max = self.config.max_episodes;
+        if self
+            .ended
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |c| (c < max).then_some(c + 1))
+            .is_err()
+        {
+            ep.gone = true; // no room to remember it
+        }
     }
 
     /// Removes expired episodes; returns how many.

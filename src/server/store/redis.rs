@@ -5,7 +5,7 @@
 //!
 //! | key | type | what |
 //! |---|---|---|
-//! | `P:ep:{id}` | hash | `e`: the episode (postcard [`Record`]), `s`: its next step, `x`: `1` once ended |
+//! | `P:ep:{id}` | hash | `e`: the episode (postcard [`Record`]), `s`: its next step, `x`: `1` once ended, `b0`: its starting budget, `f:{k}`: the digest of step `k`'s feedback, `R` and `C`: the rewards and costs reported |
 //! | `P:live` | sorted set | the live episodes' ids, scored by when they expire (ms) |
 //! | `P:ended` | sorted set | the ended episodes kept (at most `--max-episodes`), scored likewise |
 //! | `P:models:{fingerprint}:live` | sorted set | the live episodes on one model, scored likewise |
@@ -26,7 +26,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use redis::aio::ConnectionManager;
 use serde::{Deserialize, Serialize};
 
-use super::episode::{Acted, Decide, EpisodeView, Plan, plan};
+use super::episode::{Acted, Decide, EpisodeView, FedBack, Feedback, Outcome, Plan, plan};
 use super::{StoreConfig, StoreError};
 use crate::policy::{Decision, Stepper, VariantId};
 use crate::server::domain::{Budget, Entropy, EpisodeId};
@@ -47,7 +47,7 @@ const LOCK_STRIPES: usize = 1024;
 const CACHED: usize = 1 << 16;
 
 /// Creates an episode: `KEYS` episode, live set, the model's live set;
-/// `ARGV` record, ttl ms, max live, id. Returns 1, 0 (the cap is reached)
+/// `ARGV` record, ttl ms, max live, id, the starting budget. Returns 1, 0 (the cap is reached)
 /// or -1 (the id exists).
 const CREATE: &str = r"
 local t = redis.call('TIME')
@@ -56,7 +56,7 @@ redis.call('ZREMRANGEBYSCORE', KEYS[2], '-inf', now)
 redis.call('ZREMRANGEBYSCORE', KEYS[3], '-inf', now)
 if redis.call('ZCARD', KEYS[2]) >= tonumber(ARGV[3]) then return 0 end
 if redis.call('EXISTS', KEYS[1]) == 1 then return -1 end
-redis.call('HSET', KEYS[1], 'e', ARGV[1], 's', '0', 'x', '0')
+redis.call('HSET', KEYS[1], 'e', ARGV[1], 's', '0', 'x', '0', 'b0', ARGV[5])
 redis.call('PEXPIRE', KEYS[1], ARGV[2])
 redis.call('ZADD', KEYS[2], now + tonumber(ARGV[2]), ARGV[4])
 redis.call('ZADD', KEYS[3], now + tonumber(ARGV[2]), ARGV[4])
@@ -123,6 +123,47 @@ redis.call('HSET', KEYS[1], 'x', '1')
 redis.call('PEXPIRE', KEYS[1], ARGV[1])
 redis.call('ZADD', KEYS[3], now + tonumber(ARGV[1]), ARGV[2])
 return 1
+";
+
+/// A step's feedback: `KEYS` episode, live set, ended set, the model's
+/// live set; `ARGV` step, digest, reward, cost, done (0/1), ttl ms, id, max
+/// ended. Returns {0} (gone), {1} (the same feedback again), {2} (ended),
+/// {3, next step} (not acted yet), {4} (other feedback for the step), or
+/// {5 (taken) or 6 (taken, and the episode ended), record, reward total,
+/// cost total, starting budget}. Feedback is kept as `f:{step}` (its
+/// digest) with the totals `R` and `C`; ending is [`END`]'s.
+const FEEDBACK: &str = r"
+local t = redis.call('TIME')
+local now = t[1] * 1000 + math.floor(t[2] / 1000)
+local cur = redis.call('HMGET', KEYS[1], 's', 'x', 'f:' .. ARGV[1])
+if not cur[1] then return {0} end
+if cur[3] then
+  if cur[3] == ARGV[2] then return {1} end
+  return {4}
+end
+if cur[2] == '1' then return {2} end
+if tonumber(ARGV[1]) >= tonumber(cur[1]) then return {3, cur[1]} end
+redis.call('HSET', KEYS[1], 'f:' .. ARGV[1], ARGV[2])
+local r = redis.call('HINCRBYFLOAT', KEYS[1], 'R', ARGV[3])
+local c = redis.call('HINCRBYFLOAT', KEYS[1], 'C', ARGV[4])
+local rest = redis.call('HMGET', KEYS[1], 'e', 'b0')
+if ARGV[5] == '1' then
+  redis.call('ZREM', KEYS[2], ARGV[7])
+  redis.call('ZREM', KEYS[4], ARGV[7])
+  redis.call('ZREMRANGEBYSCORE', KEYS[3], '-inf', now)
+  if redis.call('ZCARD', KEYS[3]) >= tonumber(ARGV[8]) then
+    redis.call('DEL', KEYS[1])
+  else
+    redis.call('HSET', KEYS[1], 'x', '1')
+    redis.call('PEXPIRE', KEYS[1], ARGV[6])
+    redis.call('ZADD', KEYS[3], now + tonumber(ARGV[6]), ARGV[7])
+  end
+  return {6, rest[1], r, c, rest[2]}
+end
+redis.call('PEXPIRE', KEYS[1], ARGV[6])
+redis.call('ZADD', KEYS[2], now + tonumber(ARGV[6]), ARGV[7])
+redis.call('ZADD', KEYS[4], now + tonumber(ARGV[6]), ARGV[7])
+return {5, rest[1], r, c, rest[2]}
 ";
 
 /// Live episodes: `KEYS` a live set (all, or one model's). Drops the
@@ -235,6 +276,7 @@ pub struct RedisStore {
     act: redis::Script,
     touch: redis::Script,
     end: redis::Script,
+    feedback: redis::Script,
     live: redis::Script,
 }
 
@@ -273,6 +315,7 @@ impl RedisStore {
             act: redis::Script::new(ACT),
             touch: redis::Script::new(TOUCH),
             end: redis::Script::new(END),
+            feedback: redis::Script::new(FEEDBACK),
             live: redis::Script::new(LIVE),
         };
         store.ping().await.map_err(|e| match e {
@@ -391,6 +434,7 @@ impl RedisStore {
                         .arg(ttl)
                         .arg(max)
                         .arg(id.to_string())
+                        .arg(budget.get())
                         .invoke_async(c)
                         .await
                 })
@@ -578,6 +622,91 @@ impl RedisStore {
             1 => Ok(()),
             2 => Err(StoreError::EpisodeEnded(id)),
             _ => Err(StoreError::UnknownEpisode(id)),
+        }
+    }
+}
+
+impl RedisStore {
+    /// Takes the feedback of a step of episode `id`, as
+    /// [`super::EpisodeStore::feedback`] does, in one script.
+    pub async fn feedback(&self, id: EpisodeId, fb: &Feedback) -> Result<FedBack, StoreError> {
+        let (key, live, ended, ttl) = (self.key(id), self.live_key(), self.ended_key(), self.ttl_ms());
+        // The model's live set is named by the record; the script needs it
+        // before it reads the record, so it is read first (an episode never
+        // changes model).
+        let cached = self.stripes[id.shard(LOCK_STRIPES)]
+            .try_lock()
+            .ok()
+            .and_then(|c| c.get(&id).map(|r| r.model_version.clone()));
+        let model = match cached {
+            Some(model) => model,
+            None => match self.read(id).await {
+                Ok((record, _)) => record.model_version,
+                Err(StoreError::Corrupt(_)) => String::new(),
+                Err(e) => return Err(e),
+            },
+        };
+        let model_live = self.model_live_key(&model);
+        type Reply = (i64, Option<Vec<u8>>, Option<String>, Option<String>, Option<String>);
+        let reply: Reply = self
+            .call("feedback", async |c| {
+                let mut invocation = self.feedback.prepare_invoke();
+                invocation
+                    .key(&key)
+                    .key(&live)
+                    .key(&ended)
+                    .key(&model_live)
+                    .arg(fb.step)
+                    .arg(fb.digest().to_string())
+                    .arg(fb.reward.to_string())
+                    .arg(fb.cost.to_string())
+                    .arg(u8::from(fb.done))
+                    .arg(ttl)
+                    .arg(id.to_string())
+                    .arg(self.config.max_episodes);
+                invocation.invoke_async(c).await
+            })
+            .await?;
+        let number = |v: Option<String>, what: &str| -> Result<f64, StoreError> {
+            v.as_deref()
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| StoreError::Corrupt(format!("the feedback script's {what}: {v:?}")))
+        };
+        match reply {
+            (0, ..) => Err(StoreError::UnknownEpisode(id)),
+            (1, ..) => Ok(FedBack {
+                repeat: true,
+                model_version: model.as_str().into(),
+                ended: None,
+            }),
+            (2, ..) => Err(StoreError::EpisodeEnded(id)),
+            (3, next, ..) => {
+                let next = next
+                    .as_deref()
+                    .and_then(|n| std::str::from_utf8(n).ok())
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or(0);
+                Err(StoreError::NotActed { step: fb.step, next })
+            }
+            (4, ..) => Err(StoreError::FeedbackConflict { step: fb.step }),
+            (code @ (5 | 6), record, reward, cost, budget) => {
+                let record = decode(record.as_deref().unwrap_or_default())?;
+                let ended = if code == 6 {
+                    Some(Outcome {
+                        budget: budget.as_deref().and_then(|b| b.parse().ok()),
+                        reward: number(reward, "reward total")?,
+                        cost: number(cost, "cost total")?,
+                    })
+                } else {
+                    None
+                };
+                Ok(FedBack {
+                    repeat: false,
+                    model_version: record.model_version.as_str().into(),
+                    ended,
+                })
+            }
+            (code, ..) => Err(StoreError::Corrupt(format!("the feedback script answered {code}"))),
         }
     }
 }
