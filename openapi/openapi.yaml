@@ -25,10 +25,12 @@ info:
     | `unknown_episode` | 404 | no episode with this id (never created, expired, forgotten, or not an id) | `{"episode_id"}` |
     | `method_not_allowed` | 405 | the path exists, not with this method; the `Allow` header lists its methods | `{"method"}` |
     | `timeout` | 408 | the request, its body included, took longer than `--request-timeout` | `{"timeout_seconds"}` |
-    | `episode_ended` | 409 | acting on or deleting an episode that was ended | `{"episode_id"}` |
+    | `episode_ended` | 409 | acting on, deleting or giving new feedback to an episode that was ended | `{"episode_id"}` |
     | `step_conflict` | 409 | the act's `step` is neither the next step nor a retry of the last one with the same state | `{"expected", "found"}` |
+    | `step_not_acted` | 409 | feedback for a step the episode has not acted yet | `{"step", "next_step"}` |
+    | `feedback_conflict` | 409 | feedback for a step that has feedback with other values | `{"step"}` |
     | `payload_too_large` | 413 | the body is over `--body-limit` bytes | `{}` |
-    | `invalid_value` | 422 | valid JSON, invalid values: a missing, unknown or mistyped field, a negative or non-finite budget, a state of the wrong length | `{"field", "path"}` |
+    | `invalid_value` | 422 | valid JSON, invalid values: a missing, unknown or mistyped field, a negative or non-finite budget or cost, a state of the wrong length | `{"field", "path"}` |
     | `internal` | 500 | a bug (the cause is logged, not returned) | `{}` |
     | `model_mismatch` | 409 | the episode was started on a model this server has not loaded (replicas with other models behind one balancer) | `{"episode_model", "served_model", "loaded_models"}` |
     | `unauthorized` | 401 | an admin route without `Authorization: Bearer TOKEN` (with `WWW-Authenticate: Bearer`) | `{}` |
@@ -132,8 +134,19 @@ paths:
         | `bftq_infeasible_decisions_total` | counter | |
         | `bftq_clamped_budgets_total` | counter | |
         | `bftq_model_info` | gauge (1) | `fingerprint`, `algorithm`, `mode` |
+        | `bftq_episodes_completed_total` | counter | `model` |
+        | `bftq_episodes_over_budget_total` | counter | `model` |
+        | `bftq_episode_overspend` | histogram | `model` |
+        | `bftq_decision_log_lines_total` | counter | `kind` (`decision`, `feedback`) |
+        | `bftq_decision_log_dropped_total` | counter | |
+        | `bftq_decision_log_errors_total` | counter | |
 
         A retried episode step replays its decision: it is not counted again.
+        The episode series count the episodes ended by a feedback with
+        `done`: `bftq_episode_overspend` is the sum of the costs reported
+        minus the episode's starting budget, `bftq_episodes_over_budget_total`
+        the episodes where it is above 0. The decision-log series exist with
+        `--decision-log` only.
       parameters:
         - $ref: "#/components/parameters/RequestId"
       responses:
@@ -286,6 +299,10 @@ paths:
               operationId: episodes_delete
               parameters:
                 id: $response.body#/episode_id
+            feedback:
+              operationId: episodes_feedback
+              parameters:
+                id: $response.body#/episode_id
         "400":
           $ref: "#/components/responses/MalformedJson"
         "408":
@@ -357,6 +374,61 @@ paths:
           $ref: "#/components/responses/Timeout"
         "409":
           $ref: "#/components/responses/ActConflict"
+        "413":
+          $ref: "#/components/responses/PayloadTooLarge"
+        "422":
+          $ref: "#/components/responses/InvalidValue"
+        "500":
+          $ref: "#/components/responses/Internal"
+        "503":
+          $ref: "#/components/responses/StoreBusy"
+
+  /v1/episodes/{id}/feedback:
+    post:
+      operationId: episodes_feedback
+      tags: [episodes]
+      summary: Report what a step played led to.
+      description: |
+        The reward and cost the controller observed after playing step
+        `step`, which must have been acted (else 409 `step_not_acted`).
+        Each step takes one feedback: the same values again answer 204 and
+        change nothing, even once the episode ended (so a retried request
+        is safe); other values for a step that has feedback are 409
+        `feedback_conflict`. Steps may go without feedback. With `done`,
+        the episode ends as `DELETE` ends it, and counts in the episode
+        metrics of `/metrics` (its costs summed undiscounted, as `bftq eval`
+        counts them, against its starting budget). New feedback for an
+        ended episode is 409 `episode_ended`. A feedback
+        counts as using the episode (its TTL starts again). With
+        `--decision-log`, each feedback taken is logged (a repeat is not).
+      parameters:
+        - $ref: "#/components/parameters/EpisodeId"
+        - $ref: "#/components/parameters/RequestId"
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/Feedback"
+            example:
+              step: 0
+              reward: 0.0
+              cost: 0.0
+              next_state: [1.0, 0.0]
+      responses:
+        "204":
+          description: Taken, or the same feedback for this step again (nothing changed).
+          headers:
+            x-request-id:
+              $ref: "#/components/headers/RequestId"
+        "400":
+          $ref: "#/components/responses/MalformedJson"
+        "404":
+          $ref: "#/components/responses/UnknownEpisode"
+        "408":
+          $ref: "#/components/responses/Timeout"
+        "409":
+          $ref: "#/components/responses/FeedbackConflict"
         "413":
           $ref: "#/components/responses/PayloadTooLarge"
         "422":
@@ -863,6 +935,28 @@ components:
               details:
                 expected: 1
                 found: 3
+    FeedbackConflict:
+      description: |
+        The step has not been acted yet (`step_not_acted`), it has feedback
+        with other values (`feedback_conflict`), or the episode was ended
+        and this is not a repeat of a feedback it took (`episode_ended`).
+      headers:
+        x-request-id:
+          $ref: "#/components/headers/RequestId"
+      content:
+        application/json:
+          schema:
+            oneOf:
+              - $ref: "#/components/schemas/StepNotActedError"
+              - $ref: "#/components/schemas/FeedbackConflictError"
+              - $ref: "#/components/schemas/EpisodeEndedError"
+          example:
+            error:
+              code: step_not_acted
+              message: "step 3 has not been acted yet: the next step to act is 1"
+              details:
+                step: 3
+                next_step: 1
     EpisodeEnded:
       description: The episode was already ended (`episode_ended`).
       headers:
@@ -895,9 +989,10 @@ components:
     InvalidValue:
       description: |
         Valid JSON, invalid values (`invalid_value`): a missing, unknown or
-        mistyped field, a number out of range (a negative budget or seed, or
-        `1e999`), a state whose length is not the model's `state_dim`, a
-        `floor` that is not one of the model's price floors.
+        mistyped field, a number out of range (a negative budget, seed or
+        cost, or `1e999`), a state or `next_state` whose length is not the
+        model's `state_dim`, a `floor` that is not one of the model's price
+        floors.
         `details.field` is the top-level field at fault (null when the body
         is not an object), `details.path` where in it.
       headers:
@@ -1154,6 +1249,39 @@ components:
       examples:
         - state: [0.0, 0.0]
           step: 0
+    Feedback:
+      description: What playing a step led to.
+      type: object
+      required: [step, reward, cost]
+      additionalProperties: false
+      properties:
+        step:
+          description: The step played (0-based), one the episode has acted.
+          $ref: "#/components/schemas/Count"
+        reward:
+          description: The reward observed.
+          type: number
+          minimum: -1.7976931348623157e+308
+          maximum: 1.7976931348623157e+308
+        cost:
+          description: The cost observed (422 if negative).
+          type: number
+          minimum: 0
+          maximum: 1.7976931348623157e+308
+        next_state:
+          description: The state the step led to; its length must be the model's `state_dim` (else 422). Without one (or null), none.
+          oneOf:
+            - $ref: "#/components/schemas/State"
+            - type: "null"
+        done:
+          description: The episode ended with this step; the feedback ends it.
+          type: boolean
+          default: false
+      examples:
+        - step: 1
+          reward: 1.0
+          cost: 0.5
+          done: true
     ActRequest:
       type: object
       required: [state, budget]
@@ -1213,7 +1341,7 @@ components:
         created_at:
           $ref: "#/components/schemas/Timestamp"
         last_used_at:
-          description: The last create, act, retry or end (a read does not count).
+          description: The last create, act, retry, feedback or end (a read does not count; with Redis, the last act that moved the episode on).
           $ref: "#/components/schemas/Timestamp"
         floor:
           description: Models with price floors only, once the first step is played — the floor it picked, which every later step follows.
@@ -1609,6 +1737,8 @@ components:
         - timeout
         - episode_ended
         - step_conflict
+        - step_not_acted
+        - feedback_conflict
         - payload_too_large
         - invalid_value
         - internal
@@ -1757,6 +1887,41 @@ components:
                     found:
                       description: The request's step.
                       $ref: "#/components/schemas/Count"
+    StepNotActedError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: step_not_acted
+                details:
+                  type: object
+                  required: [step, next_step]
+                  additionalProperties: false
+                  properties:
+                    step:
+                      description: The feedback's step.
+                      $ref: "#/components/schemas/Count"
+                    next_step:
+                      description: The episode's next step to act (feedback is taken for the steps before it).
+                      $ref: "#/components/schemas/Count"
+    FeedbackConflictError:
+      allOf:
+        - $ref: "#/components/schemas/Error"
+        - properties:
+            error:
+              properties:
+                code:
+                  const: feedback_conflict
+                details:
+                  type: object
+                  required: [step]
+                  additionalProperties: false
+                  properties:
+                    step:
+                      description: The step that has other feedback.
+                      $ref: "#/components/schemas/Count"
     PayloadTooLargeError:
       allOf:
         - $ref: "#/components/schemas/Error"
@@ -1781,7 +1946,7 @@ components:
                   additionalProperties: false
                   properties:
                     field:
-                      description: The top-level field at fault (`state`, `budget`, `seed`, `step`, `floor`, or an unknown one); null when the body is not an object.
+                      description: The top-level field at fault (`state`, `budget`, `seed`, `step`, `floor`, `reward`, `cost`, `next_state`, `done`, or an unknown one); null when the body is not an object.
                       type: [string, "null"]
                     path:
                       description: Where in the field (`state[1]`); null when the body is not an object.

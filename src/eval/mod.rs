@@ -6,12 +6,14 @@
 //! budget the sampled action passes on). Returns are undiscounted sums.
 
 mod experiment;
+mod ope;
 mod plot;
 mod rollout;
 mod suite;
 mod world_plot;
 
 pub use experiment::{ExperimentConfig, MethodPoint, Tick, fig6, fig7, fig8, random_world};
+pub use ope::{LoggedEpisodes, OpeConfig, OpeError, OpeReport, OpeRow, off_policy_evaluation};
 pub use plot::{Series, SvgPlot};
 pub use rollout::{BudgetResult, Episode, StepRecord, WORLD_STREAM, episode_seed, evaluate, rollout};
 pub use suite::{

@@ -10,7 +10,7 @@ use crate::policy::{BudgetModel, QFunctions, QScratch};
 /// Adds the discounted next-state values to the targets of the live rows:
 /// `(live rows, Q choosing at their next states, Q valuing there, targets
 /// n x k x 2)`. Both Q blocks are `n_live x n_actions x k x 2`.
-pub(super) type Bootstrap<'a> = dyn Fn(&[usize], &[f64], &[f64], &mut [f64]) + 'a;
+pub(crate) type Bootstrap<'a> = dyn Fn(&[usize], &[f64], &[f64], &mut [f64]) + 'a;
 
 /// The current Q-functions: one set, or one per fold when cross-fitting.
 enum Current {
@@ -21,7 +21,7 @@ enum Current {
 
 /// Iterates fitted-Q on `batch` over `grid` until the targets move less than
 /// the tolerance or the cap is hit. Returns the last Q-functions.
-pub(super) fn iterate(
+pub(crate) fn iterate(
     batch: &Batch,
     n_actions: usize,
     by_action: &ByAction,

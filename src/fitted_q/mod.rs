@@ -10,7 +10,7 @@
 
 mod bftq;
 mod ftq;
-mod iterate;
+pub(crate) mod iterate;
 mod report;
 
 pub use report::{FloorReport, IterationReport, Observer, TrainReport};

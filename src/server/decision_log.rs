@@ -1,6 +1,6 @@
 //! The decision log (`--decision-log DIR`): every decision the server
 //! makes and every feedback it takes, one JSON line each (docs/formats.md
-//! §7), for `bftq logs to-batch` and `bftq ope`.
+//! §8), for `bftq logs to-batch` and `bftq ope`.
 //!
 //! Off the request path: a handler hands its entry to a bounded queue
 //! (`try_send`, never waiting) and a thread of its own serializes and
@@ -78,7 +78,7 @@ pub(crate) enum Entry {
 /// What the writer is sent: an entry, or `None` to close.
 type Message = Option<Entry>;
 
-/// A decision's line (docs/formats.md §7).
+/// A decision's line (docs/formats.md §8).
 #[derive(Serialize)]
 struct DecisionLine<'a> {
     kind: &'static str,
