@@ -42,6 +42,102 @@ pub enum Command {
     Optimum(OptimumArgs),
     /// Reproduce the paper's experiments (Fig. 6, 7, 8).
     Experiment(super::experiment::ExperimentArgs),
+    /// Play a 2-D world against a running server over HTTP (a reference
+    /// controller: episodes, acts and feedback), printing what it realised.
+    Play(PlayArgs),
+    /// Work with the decision log of `bftq serve --decision-log`.
+    #[command(subcommand)]
+    Logs(LogsCommand),
+    /// Estimate a model's reward and cost at each budget from episodes
+    /// another policy played (off-policy evaluation), before it serves.
+    Ope(OpeArgs),
+}
+
+/// `bftq play`.
+#[derive(Debug, Args)]
+pub struct PlayArgs {
+    /// The server.
+    #[arg(long, default_value = "http://127.0.0.1:8080")]
+    pub server: String,
+    /// World JSON; default: the built-in 5x5 world.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Comma-separated budgets.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.2,0.3")]
+    pub budgets: Vec<f64>,
+    /// Episodes per budget.
+    #[arg(long, default_value_t = 200)]
+    pub episodes: usize,
+    /// Seed: the episodes of `bftq eval --seed` with the same seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `bftq logs`.
+#[derive(Debug, Subcommand)]
+pub enum LogsCommand {
+    /// Join the decisions and feedback of a decision log into a batch CSV
+    /// (one row per step with feedback), which `bftq train` and `bftq ope` read.
+    ToBatch(ToBatchArgs),
+}
+
+/// `bftq logs to-batch`.
+#[derive(Debug, Args)]
+pub struct ToBatchArgs {
+    /// The decision-log directory (`bftq serve --decision-log DIR`).
+    #[arg(long)]
+    pub logs: PathBuf,
+    /// Output batch CSV.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Put this share of the episodes (by a hash of their id) in
+    /// --holdout-out instead: episodes to evaluate a model trained on --out
+    /// with (`bftq ope`), which estimates on its own training episodes
+    /// flatter.
+    #[arg(long, requires = "holdout_out", value_name = "SHARE")]
+    pub holdout: Option<f64>,
+    /// The batch CSV of the held-out episodes.
+    #[arg(long, requires = "holdout", value_name = "PATH")]
+    pub holdout_out: Option<PathBuf>,
+}
+
+/// `bftq ope`.
+#[derive(Debug, Args)]
+pub struct OpeArgs {
+    /// The candidate model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A batch CSV of logged episodes (`bftq logs to-batch`): with
+    /// `episode_id` and `step` columns, and `propensity` for importance sampling.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Comma-separated budgets.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.2,0.3")]
+    pub budgets: Vec<f64>,
+    /// The candidate's execution mode: fitted or hull.
+    #[arg(long, default_value = "fitted")]
+    pub mode: Mode,
+    /// Refits of the fitted-Q evaluation on resampled episodes (its interval).
+    #[arg(long, default_value_t = 20)]
+    pub bootstrap: usize,
+    /// Discount of the estimated reward sum (1: the sum `bftq eval` measures).
+    #[arg(long, default_value_t = 1.0)]
+    pub gamma: f64,
+    /// Discount of the estimated cost sum.
+    #[arg(long, default_value_t = 1.0)]
+    pub gamma_c: f64,
+    /// Fitted-Q evaluation iterations [default: the longest logged episode].
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Seed of the bootstrap: the same seed gives the same intervals.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON rows instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `bftq generate`.

@@ -29,6 +29,9 @@ pub fn run(command: Command) -> Result<()> {
         Command::Optimum(a) => optimum_cmd(a),
         Command::Serve(a) => Ok(crate::server::serve(a)?),
         Command::Experiment(a) => super::experiment::run(a),
+        Command::Logs(super::args::LogsCommand::ToBatch(a)) => super::logs::to_batch_cmd(a),
+        Command::Ope(a) => super::logs::ope_cmd(a),
+        Command::Play(a) => super::play::play_cmd(a),
     }
 }
 fn generate_cmd(a: GenerateArgs) -> Result<()> {

@@ -13,6 +13,8 @@ macro_rules! say {
 mod args;
 mod commands;
 mod experiment;
+mod logs;
+mod play;
 mod progress;
 
 pub use args::{Cli, Command};

@@ -2,6 +2,8 @@
 
 mod batch;
 mod csv_io;
+mod logs;
 
 pub use batch::{Batch, Summary, Transition};
 pub use csv_io::{DatasetError, read_csv, read_csv_from, write_csv, write_csv_to};
+pub use logs::{JoinReport, LoggedRow, LogsError, join_logs, read_logged_episodes, write_logged_batch};

@@ -156,7 +156,13 @@ pub fn off_policy_evaluation(
         return Err(OpeError::Propensity { row, value });
     }
     let longest = logged.episodes.iter().map(Vec::len).max().unwrap_or(1);
-    let fqe = Fqe::new(policy, params, batch, config, config.iterations.unwrap_or(longest).max(1))?;
+    let fqe = Fqe::new(
+        policy,
+        params,
+        batch,
+        config,
+        config.iterations.unwrap_or(longest).max(1),
+    )?;
     let mut rows = Vec::new();
     let mut warnings = Vec::new();
 
@@ -439,13 +445,19 @@ impl<'a> Fqe<'a> {
                         }
                     }
                 };
-                iterate(&sub, n_actions, &by_action, &self.grid, &self.params, &mut (), &bootstrap).0
+                iterate(
+                    &sub,
+                    n_actions,
+                    &by_action,
+                    &self.grid,
+                    &self.params,
+                    &mut (),
+                    &bootstrap,
+                )
+                .0
             })
             .collect();
-        let starts: Vec<&[f64]> = draw
-            .iter()
-            .map(|&e| self.batch.state(logged.episodes[e][0]))
-            .collect();
+        let starts: Vec<&[f64]> = draw.iter().map(|&e| self.batch.state(logged.episodes[e][0])).collect();
         self.budgets
             .iter()
             .map(|&beta| {
@@ -628,7 +640,9 @@ mod tests {
         let s = |i| one_hot(i, 3);
         let mut b = Batch::new(3, 2);
         let mut episodes = Vec::new();
-        let steps: [&[(usize, usize, f64, f64, usize, bool)]; 5] = [
+        // (state, action, reward, cost, next state, done)
+        type Step = (usize, usize, f64, f64, usize, bool);
+        let steps: [&[Step]; 5] = [
             &[(0, 1, 0.0, 0.0, 1, false), (1, 1, 1.0, 0.1, 0, true)],
             &[(0, 1, 0.0, 0.0, 2, false), (2, 1, 0.1, 0.1, 0, true)],
             &[(0, 0, 0.0, 0.0, 0, true)],
@@ -685,8 +699,15 @@ mod tests {
         let (batch, logged) = uniform_logs();
         let params = exact_params(0.2, BudgetMode::Feature);
         let candidate = policy_of(&crate::fitted_q::tests::gamble_batch(), params.clone());
-        let report = off_policy_evaluation(&candidate, &params, &batch, &logged, &config(&[0.0, 0.05, 0.2]), &mut |_| {})
-            .expect("evaluates");
+        let report = off_policy_evaluation(
+            &candidate,
+            &params,
+            &batch,
+            &logged,
+            &config(&[0.0, 0.05, 0.2]),
+            &mut |_| {},
+        )
+        .expect("evaluates");
         let row = |beta: f64, method: &str| {
             report
                 .rows
@@ -725,11 +746,15 @@ mod tests {
         logged.probabilities = Some(probabilities);
         let params = exact_params(0.2, BudgetMode::Feature);
         let candidate = policy_of(&crate::fitted_q::tests::gamble_batch(), params.clone());
-        let report =
-            off_policy_evaluation(&candidate, &params, &batch, &logged, &config(&[0.2]), &mut |_| {}).expect("evaluates");
+        let report = off_policy_evaluation(&candidate, &params, &batch, &logged, &config(&[0.2]), &mut |_| {})
+            .expect("evaluates");
         let u = report.rows[0].uncovered.expect("logged");
         assert!((u - 4.0 / 9.0).abs() < 1e-6, "{u}");
-        assert!(report.warnings.iter().any(|w| w.contains("do not cover")), "{:?}", report.warnings);
+        assert!(
+            report.warnings.iter().any(|w| w.contains("do not cover")),
+            "{:?}",
+            report.warnings
+        );
     }
 
     #[test]

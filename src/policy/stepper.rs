@@ -95,6 +95,35 @@ impl Stepper {
         policy.decide(state, self.budget, self.variant(), mode, &mut self.rng())
     }
 
+    /// This step's decision with exploration (`bftq serve --explore`): the
+    /// policy's probabilities mixed with the uniform distribution over the
+    /// actions, `explore` of it, and the action drawn from the mixture by
+    /// this step's draw; each action passes on the budget the policy gives
+    /// it, and the estimates are the policy's. A logging policy that
+    /// explores lets off-policy evaluation see actions the policy would not
+    /// play; exploring spends beyond the budget. `explore = 0` is
+    /// [`Stepper::decide`].
+    pub fn decide_exploring(
+        &self,
+        policy: &BudgetedPolicy,
+        state: &[f64],
+        mode: Mode,
+        explore: f64,
+    ) -> Result<Decision, PolicyError> {
+        let mut d = self.decide(policy, state, mode)?;
+        if explore > 0.0 {
+            let uniform = explore / d.probabilities.len() as f64;
+            d.probabilities
+                .iter_mut()
+                .for_each(|p| *p = (1.0 - explore) * *p + uniform);
+            let a = self.rng().categorical(&d.probabilities);
+            d.action = a;
+            d.action_name.clone_from(&policy.action_names()[a]);
+            d.next_budget = d.next_budgets[a];
+        }
+        Ok(d)
+    }
+
     /// Moves on after `decision` was played: its budget for the sampled
     /// action, the next step, and the variant the first step picked.
     pub fn advance(&mut self, decision: &Decision) {

@@ -80,6 +80,12 @@ pub struct ServeArgs {
     /// (counted in bftq_decision_log_dropped_total), never waited for.
     #[arg(long, env = "BFTQ_DECISION_LOG_QUEUE", default_value_t = 65_536)]
     pub decision_log_queue: usize,
+    /// Explore: mix this share of the uniform distribution over the actions
+    /// into every decision (logged propensities included), so that
+    /// `bftq ope` can evaluate other policies from the logs. Exploring
+    /// spends beyond the budget: keep it small, on a share of traffic.
+    #[arg(long, env = "BFTQ_EXPLORE", default_value_t = 0.0, value_name = "EPS")]
+    pub explore: f64,
     /// Tokio worker threads [default: the number of CPUs].
     #[arg(long, env = "BFTQ_WORKERS")]
     pub workers: Option<usize>,
@@ -112,6 +118,8 @@ pub struct Settings {
     pub admin_timeout: Duration,
     /// The decision log; none: decisions are not logged.
     pub decision_log: Option<LogSettings>,
+    /// The share of the uniform distribution mixed into every decision.
+    pub explore: f64,
 }
 
 impl Default for Settings {
@@ -131,6 +139,7 @@ impl Default for Settings {
             admin_body_limit: 1 << 30,
             admin_timeout: Duration::from_secs(600),
             decision_log: None,
+            explore: 0.0,
         }
     }
 }
@@ -159,6 +168,12 @@ impl Settings {
         ];
         if let Some((name, _)) = positive.iter().find(|(_, zero)| *zero) {
             return Err(ServerError::Config(format!("the {name} must be greater than 0")));
+        }
+        if !(0.0..=1.0).contains(&self.explore) {
+            return Err(ServerError::Config(format!(
+                "--explore {}: a share in [0, 1]",
+                self.explore
+            )));
         }
         if self.episode_ttl > MAX_EPISODE_TTL {
             return Err(ServerError::Config(format!(
@@ -242,6 +257,7 @@ impl Config {
                 max_file_bytes: args.decision_log_max_bytes,
                 queue: args.decision_log_queue,
             }),
+            explore: args.explore,
         };
         settings.check()?;
         let bind_error = |source| ServerError::Bind {

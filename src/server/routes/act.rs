@@ -54,9 +54,12 @@ async fn act_stateless(
     let seed = body.seed.map_or_else(|| app.store.fresh_seed(), |s| s.0);
     let budget = body.budget.get();
     let variant = body.floor.map(|f| policy.floor_index(f)).transpose()?;
-    let decision = Stepper::new(budget, seed)
-        .following(variant)
-        .decide(policy, &body.state, app.settings.mode)?;
+    let decision = Stepper::new(budget, seed).following(variant).decide_exploring(
+        policy,
+        &body.state,
+        app.settings.mode,
+        app.settings.explore,
+    )?;
     served.decided(&decision);
     let answer = DecisionAnswer::stateless(budget, seed, &decision, served.fingerprint());
     let answer = extract::Json(answer).into_response();

@@ -88,7 +88,7 @@ async fn episodes_act(
     if catalog.state_dim().is_some() {
         catalog.active().policy().check(&body.state, 0.0)?;
     }
-    let mode = app.settings.mode;
+    let (mode, explore) = (app.settings.mode, app.settings.explore);
     // The episode's own model decides, whichever is active now.
     let decide = |model: &str, stepper: &Stepper| {
         let served = catalog.get(model).ok_or_else(|| StoreError::ModelMismatch {
@@ -96,7 +96,7 @@ async fn episodes_act(
             served: catalog.active().fingerprint().to_string(),
             loaded: catalog.models().iter().map(|m| m.fingerprint().to_string()).collect(),
         })?;
-        Ok(stepper.decide(served.policy(), &body.state, mode)?)
+        Ok(stepper.decide_exploring(served.policy(), &body.state, mode, explore)?)
     };
     let acted = app
         .stored("act", app.store.act(id, &body.state, body.step.map(|s| s.0), decide))
