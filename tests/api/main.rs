@@ -7,9 +7,11 @@ mod helpers;
 mod redis_server;
 
 mod controller;
+mod decision_log;
 mod determinism;
 mod episodes;
 mod errors;
+mod feedback;
 mod floors;
 mod golden;
 mod lifetime;

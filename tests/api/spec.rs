@@ -43,7 +43,7 @@ fn the_spec_lists_exactly_the_server_routes() {
     let extra: Vec<_> = documented.difference(&server).collect();
     assert!(missing.is_empty(), "served but not in the spec: {missing:?}");
     assert!(extra.is_empty(), "in the spec but not served: {extra:?}");
-    assert_eq!(server.len(), 13, "{server:?}");
+    assert_eq!(server.len(), 14, "{server:?}");
     // Every admin operation, and only those, needs the token.
     for (method, path) in &documented {
         let secured = spec().operation(method, path).get("security").is_some();
@@ -62,6 +62,10 @@ async fn every_documented_route_answers_and_other_methods_are_405() {
     let (active, other) = (model().fingerprint().unwrap(), other_model().fingerprint().unwrap());
     for (method, template) in s.operations() {
         let id = app.create_episode(0.3, Some(1)).await;
+        if template.ends_with("/feedback") {
+            // Feedback is for a step already acted.
+            assert_eq!(app.act(&id, &[0.0, 0.0], Some(0)).await.status, StatusCode::OK);
+        }
         let path = with_id(&template, &id).replace("{fingerprint}", &other);
         let op = s.operation(&method, &template);
         let mut request = app

@@ -30,6 +30,8 @@ fn every_error() -> Vec<(ApiError, &'static str)> {
             },
             "StepConflictError",
         ),
+        (ApiError::NotActed { step: 2, next: 1 }, "StepNotActedError"),
+        (ApiError::FeedbackConflict(0), "FeedbackConflictError"),
         (ApiError::PayloadTooLarge, "PayloadTooLargeError"),
         (ApiError::invalid("state", Some("state[1]"), "bad"), "InvalidValueError"),
         (
