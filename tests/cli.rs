@@ -433,3 +433,528 @@ fn act_prints_the_pinned_bytes() {
         assert_eq!(ok(&all), case["stdout"].as_str().unwrap(), "{args:?}");
     }
 }
+
+// ---- bftq logs to-batch, bftq play, bftq ope ----
+
+use std::collections::HashSet;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, ChildStdout, Stdio};
+use std::time::{Duration, Instant};
+
+/// The shipped model (the one `bftq serve` embeds).
+const PAPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/paper-5x5.bftq");
+
+/// The name of a hand-written decision-log file (as the server names them).
+const LOG_FILE: &str = "decisions-20261217T000000Z-00000001-000001.jsonl";
+
+/// The model of the hand-written log lines.
+const LOGGED_MODEL: &str = "0123456789abcdef";
+
+/// The two episodes of the hand-written log.
+const EP_A: &str = "000000000000000000000000000000aa";
+const EP_B: &str = "000000000000000000000000000000bb";
+
+/// A decision line (`DecisionLine` of src/server/decision_log.rs); no
+/// episode: a stateless act.
+fn decision(
+    episode: Option<&str>,
+    step: u64,
+    state: &[f64],
+    budget: f64,
+    action: usize,
+    probabilities: &[f64],
+) -> String {
+    let mut line = serde_json::json!({
+        "kind": "decision",
+        "time": "2026-12-17T00:00:00.000Z",
+        "step": step,
+        "model_version": LOGGED_MODEL,
+        "state": state,
+        "budget": budget,
+        "action": action,
+        "action_name": format!("a{action}"),
+        "probabilities": probabilities,
+        "next_budgets": vec![budget; probabilities.len()],
+        "next_budget": budget,
+        "propensity": probabilities[action],
+        "seed": 7,
+        "mode": "fitted",
+        "expected_reward": 0.0,
+        "expected_cost": 0.0,
+        "infeasible": false,
+        "budget_clamped": false,
+    });
+    if let Some(id) = episode {
+        line["episode_id"] = Value::from(id);
+    }
+    line.to_string()
+}
+
+/// A feedback line (`FeedbackLine` of src/server/decision_log.rs).
+fn feedback(episode: &str, step: u64, reward: f64, cost: f64, next_state: Option<&[f64]>, done: bool) -> String {
+    let mut line = serde_json::json!({
+        "kind": "feedback",
+        "time": "2026-12-17T00:00:01.000Z",
+        "episode_id": episode,
+        "step": step,
+        "model_version": LOGGED_MODEL,
+        "reward": reward,
+        "cost": cost,
+        "done": done,
+    });
+    if let Some(next) = next_state {
+        line["next_state"] = serde_json::json!(next);
+    }
+    line.to_string()
+}
+
+/// A decision-log directory `root/name` with one file of `lines` (each
+/// ended by a newline) and then `tail` (no newline).
+fn log_dir(root: &Path, name: &str, lines: &[String], tail: &str) -> PathBuf {
+    let dir = root.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut text: String = lines.iter().map(|l| format!("{l}\n")).collect();
+    text.push_str(tail);
+    write(&dir, LOG_FILE, &text);
+    dir
+}
+
+/// Episode A: steps 0 and 1, fed back with a next state, then done.
+/// Episode B: steps 0 and 1, only step 0 fed back, without a next state.
+/// And a stateless decision.
+fn two_episodes() -> Vec<String> {
+    vec![
+        decision(Some(EP_A), 0, &[0.1, 0.2], 0.5, 0, &[0.5, 0.25, 0.25]),
+        decision(Some(EP_B), 0, &[0.5, 0.6], 0.2, 2, &[0.0, 0.0, 1.0]),
+        decision(None, 0, &[0.9, 0.9], 0.3, 1, &[0.0, 1.0, 0.0]),
+        feedback(EP_A, 0, 0.0, 0.25, Some(&[0.35, 0.45]), false),
+        decision(Some(EP_A), 1, &[0.3, 0.4], 0.4, 1, &[0.25, 0.5, 0.25]),
+        feedback(EP_B, 0, 0.5, 0.0, None, false),
+        decision(Some(EP_B), 1, &[0.7, 0.8], 0.2, 0, &[1.0, 0.0, 0.0]),
+        feedback(EP_A, 1, 1.0, 0.0, None, true),
+    ]
+}
+
+/// Runs a command that must succeed; returns its stderr.
+fn ok_stderr(args: &[&str]) -> String {
+    let out = bftq(args);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(out.status.success(), "bftq {args:?} failed: {err}");
+    err
+}
+
+/// A CSV file's header and rows.
+fn csv_rows(path: &Path) -> (String, Vec<String>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().map(str::to_string);
+    let header = lines.next().unwrap_or_else(|| panic!("{} is empty", path.display()));
+    (header, lines.collect())
+}
+
+const LOGGED_HEADER: &str = "state_0,state_1,action,reward,cost,next_state_0,next_state_1,done,budget,propensity,\
+model_version,episode_id,step,probability_0,probability_1,probability_2";
+
+#[test]
+fn logs_to_batch_joins_decisions_and_feedback_and_trains() {
+    let dir = tempfile::tempdir().unwrap();
+    let logs = log_dir(dir.path(), "logs", &two_episodes(), "");
+    let out = dir.path().join("batch.csv");
+    let (logs_s, out_s) = (logs.to_str().unwrap(), out.to_str().unwrap());
+    let err = ok_stderr(&["logs", "to-batch", "--logs", logs_s, "--out", out_s]);
+    assert!(err.contains("wrote 3 transitions of 2 episodes"), "{err}");
+    assert!(err.contains("1 stateless decisions"), "{err}");
+    assert!(err.contains("1 decisions without feedback"), "{err}");
+    assert!(err.contains("0 lines being written"), "{err}");
+    let (header, rows) = csv_rows(&out);
+    assert_eq!(header, LOGGED_HEADER);
+    let m = LOGGED_MODEL;
+    assert_eq!(
+        rows,
+        [
+            // The next state of the feedback.
+            format!("0.1,0.2,0,0,0.25,0.35,0.45,0,0.5,0.5,{m},{EP_A},0,0.5,0.25,0.25"),
+            // Done without a next state: its own state.
+            format!("0.3,0.4,1,1,0,0.3,0.4,1,0.4,0.5,{m},{EP_A},1,0.25,0.5,0.25"),
+            // No next state in the feedback: the next decision's state.
+            format!("0.5,0.6,2,0.5,0,0.7,0.8,0,0.2,1,{m},{EP_B},0,0,0,1"),
+        ]
+    );
+    // The three actions are all there: bftq train reads the batch.
+    let model = dir.path().join("m.bftq");
+    ok(&[
+        "train",
+        "--data",
+        out_s,
+        "--out",
+        model.to_str().unwrap(),
+        "--trees",
+        "1",
+        "--iterations",
+        "2",
+        "--quiet",
+    ]);
+    assert!(model.exists());
+}
+
+#[test]
+fn logs_that_contradict_themselves_are_refused_with_their_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = decision(Some(EP_A), 0, &[0.1, 0.2], 0.5, 0, &[0.5, 0.25, 0.25]);
+    let cases = [
+        (
+            "not-json",
+            "{\"kind\": \"decision\", oops".to_string(),
+            "not a decision-log line",
+        ),
+        (
+            "undecided",
+            feedback(EP_A, 3, 1.0, 0.0, None, true),
+            "which no decision in the log made",
+        ),
+        (
+            "decided-twice",
+            decision(Some(EP_A), 0, &[0.1, 0.2], 0.5, 1, &[0.5, 0.25, 0.25]),
+            "decided again",
+        ),
+        (
+            "state-length",
+            decision(Some(EP_B), 0, &[0.1, 0.2, 0.3], 0.5, 0, &[0.5, 0.25, 0.25]),
+            "a state of 3 numbers",
+        ),
+    ];
+    let out = dir.path().join("batch.csv");
+    for (name, second, why) in cases {
+        let logs = log_dir(dir.path(), name, &[first.clone(), second], "");
+        let err = fails(&[
+            "logs",
+            "to-batch",
+            "--logs",
+            logs.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(err.contains(&format!("{LOG_FILE}:2:")), "{name}: {err}");
+        assert!(err.contains(why), "{name}: {err}");
+        assert!(!out.exists(), "{name}: a batch written from a refused log");
+    }
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let err = fails(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        empty.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(err.contains("no decision-log file"), "{err}");
+}
+
+#[test]
+fn a_last_line_being_written_is_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = log_dir(dir.path(), "whole", &two_episodes(), "");
+    // A decision the writer has not finished: not JSON yet, and no error.
+    let next = decision(Some(EP_B), 2, &[0.7, 0.9], 0.2, 0, &[1.0, 0.0, 0.0]);
+    let cut = log_dir(dir.path(), "cut", &two_episodes(), &next[..next.len() / 2]);
+    let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+    ok_stderr(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        whole.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    let err = ok_stderr(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        cut.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(err.contains("1 lines being written"), "{err}");
+    assert!(err.contains("wrote 3 transitions"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&a).unwrap(),
+        std::fs::read_to_string(&b).unwrap()
+    );
+}
+
+#[test]
+fn logs_to_batch_holds_out_whole_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = [0.25, 0.25, 0.5];
+    let mut lines = Vec::new();
+    for k in 0..20_u64 {
+        let id = format!("{:032x}", k + 1);
+        let x = k as f64;
+        lines.push(decision(Some(&id), 0, &[x, 0.5], 0.1, (k % 3) as usize, &p));
+        lines.push(decision(Some(&id), 1, &[x, 1.5], 0.1, 2, &p));
+        lines.push(feedback(&id, 0, 0.0, 0.0, None, false));
+        lines.push(feedback(&id, 1, 1.0, 0.25, None, true));
+    }
+    let logs = log_dir(dir.path(), "logs", &lines, "");
+    let (all, kept, held) = (
+        dir.path().join("all.csv"),
+        dir.path().join("kept.csv"),
+        dir.path().join("held.csv"),
+    );
+    let logs_s = logs.to_str().unwrap();
+    ok(&["logs", "to-batch", "--logs", logs_s, "--out", all.to_str().unwrap()]);
+    ok(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        logs_s,
+        "--out",
+        kept.to_str().unwrap(),
+        "--holdout",
+        "0.5",
+        "--holdout-out",
+        held.to_str().unwrap(),
+    ]);
+    let (header, mut every) = csv_rows(&all);
+    let (kept_header, kept_rows) = csv_rows(&kept);
+    let (held_header, held_rows) = csv_rows(&held);
+    assert_eq!((&kept_header, &held_header), (&header, &header));
+    assert_eq!(every.len(), 40);
+    assert!(!kept_rows.is_empty() && !held_rows.is_empty());
+    // Every row once, in one of the two.
+    let mut together = [kept_rows.clone(), held_rows.clone()].concat();
+    together.sort();
+    every.sort();
+    assert_eq!(together, every);
+    // No episode in both.
+    let column = header.split(',').position(|c| c == "episode_id").unwrap();
+    let episodes = |rows: &[String]| -> HashSet<String> {
+        rows.iter()
+            .map(|r| r.split(',').nth(column).unwrap().to_string())
+            .collect()
+    };
+    let (kept_ids, held_ids) = (episodes(&kept_rows), episodes(&held_rows));
+    assert_eq!(kept_ids.len() + held_ids.len(), 20);
+    assert!(kept_ids.is_disjoint(&held_ids), "{kept_ids:?} {held_ids:?}");
+    let err = fails(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        logs_s,
+        "--out",
+        kept.to_str().unwrap(),
+        "--holdout",
+        "1.5",
+        "--holdout-out",
+        held.to_str().unwrap(),
+    ]);
+    assert!(err.contains("--holdout 1.5"), "{err}");
+}
+
+/// A `bftq serve` process on a free loopback port; killed if the test
+/// ends without stopping it.
+struct Server {
+    child: Child,
+    /// `HOST:PORT`.
+    addr: String,
+    /// Kept open: the server's stdout is not closed under it.
+    _stdout: BufReader<ChildStdout>,
+}
+
+impl Server {
+    /// Starts `bftq serve --addr 127.0.0.1:0 ARGS` and reads its first line,
+    /// `listening on http://ADDR (model FP, mode M)`.
+    fn start(args: &[&str]) -> Server {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_bftq"));
+        for var in [
+            "BFTQ_MODEL",
+            "BFTQ_MODELS",
+            "BFTQ_ACTIVE",
+            "BFTQ_ADDR",
+            "BFTQ_MODE",
+            "BFTQ_WORKERS",
+            "BFTQ_LOG",
+            "BFTQ_STORE",
+            "BFTQ_STORE_PREFIX",
+            "BFTQ_ADMIN_TOKEN",
+            "BFTQ_DECISION_LOG",
+            "BFTQ_EXPLORE",
+            "BFTQ_MAX_EPISODES",
+            "BFTQ_EPISODE_TTL",
+        ] {
+            command.env_remove(var);
+        }
+        let mut child = command
+            .args(["serve", "--addr", "127.0.0.1:0"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        let addr = line
+            .strip_prefix("listening on http://")
+            .and_then(|rest| rest.split_whitespace().next())
+            .map(str::to_string);
+        let Some(addr) = addr else {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("bftq serve's first line is {line:?}");
+        };
+        Server {
+            child,
+            addr,
+            _stdout: stdout,
+        }
+    }
+
+    /// SIGTERM, and its exit within 20 s.
+    fn stop(&mut self) -> std::process::ExitStatus {
+        let sent = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(Instant::now() < deadline, "bftq serve did not exit 20 s after SIGTERM");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The decision lines of the decision log in `dir`.
+fn decision_lines(dir: &Path) -> usize {
+    let mut count = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        if !(name.starts_with("decisions-") && name.ends_with(".jsonl")) {
+            continue;
+        }
+        for line in std::fs::read_to_string(&path).unwrap().lines() {
+            let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{name}: {e}: {line}"));
+            count += usize::from(v["kind"] == "decision");
+        }
+    }
+    count
+}
+
+#[test]
+fn play_over_http_plays_evals_episodes_and_its_log_feeds_ope() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("log");
+    let mut server = Server::start(&["--workers", "1", "--decision-log", log.to_str().unwrap()]);
+    let url = format!("http://{}", server.addr);
+    let common = ["--episodes", "30", "--budgets", "0,0.2", "--seed", "4", "--json"];
+    let mut play_args = vec!["play", "--server", url.as_str()];
+    play_args.extend(common);
+    let played: Value = serde_json::from_str(&ok(&play_args)).unwrap();
+    let status = server.stop();
+    assert!(status.success(), "{status:?}");
+    // The reference controller over HTTP plays exactly eval's episodes.
+    let mut eval_args = vec!["eval", "--model", PAPER];
+    eval_args.extend(common);
+    let evaluated: Value = serde_json::from_str(&ok(&eval_args)).unwrap();
+    assert_eq!(played, evaluated);
+    // One decision line per step played, all written out at SIGTERM.
+    let rows = played.as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{played}");
+    let steps: usize = rows
+        .iter()
+        .map(|r| (num(r, "length_mean") * num(r, "episodes")).round() as usize)
+        .sum();
+    assert!(steps >= 60, "{played}");
+    assert_eq!(decision_lines(&log), steps);
+    // Every step had its feedback (with its next state): one row each.
+    let batch = dir.path().join("batch.csv");
+    let err = ok_stderr(&[
+        "logs",
+        "to-batch",
+        "--logs",
+        log.to_str().unwrap(),
+        "--out",
+        batch.to_str().unwrap(),
+    ]);
+    assert!(err.contains("0 decisions without feedback"), "{err}");
+    let (header, batch_rows) = csv_rows(&batch);
+    assert!(header.contains("episode_id"), "{header}");
+    assert_eq!(batch_rows.len(), steps);
+    // Off-policy evaluation of the served model on what it played.
+    let out = ok(&[
+        "ope",
+        "--model",
+        PAPER,
+        "--data",
+        batch.to_str().unwrap(),
+        "--budgets",
+        "0,0.2",
+        "--bootstrap",
+        "2",
+        "--json",
+    ]);
+    let estimates: Value = serde_json::from_str(&out).unwrap();
+    let estimates = estimates.as_array().unwrap();
+    for row in estimates {
+        for key in [
+            "budget",
+            "method",
+            "reward",
+            "reward_low",
+            "reward_high",
+            "cost",
+            "cost_low",
+            "cost_high",
+            "ess",
+        ] {
+            assert!(row.get(key).is_some(), "{key} missing in {row}");
+        }
+    }
+    for budget in [0.0, 0.2] {
+        for method in ["fqe", "pdwis"] {
+            let found = estimates
+                .iter()
+                .filter(|r| num(r, "budget") == budget && r["method"] == method)
+                .count();
+            assert_eq!(found, 1, "{method} at {budget}: {out}");
+        }
+    }
+    // At budget 0 the model takes no risk: no cost, by either method.
+    for row in estimates.iter().filter(|r| num(r, "budget") == 0.0) {
+        assert!(num(row, "cost").abs() < 1e-9, "{row}");
+    }
+}
+
+#[test]
+fn ope_needs_logged_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = dir.path().join("b.csv");
+    let b = batch.to_str().unwrap();
+    ok(&["generate", "--transitions", "50", "--seed", "1", "--out", b]);
+    let err = fails(&[
+        "ope",
+        "--model",
+        PAPER,
+        "--data",
+        b,
+        "--budgets",
+        "0",
+        "--bootstrap",
+        "1",
+    ]);
+    assert!(err.contains("episode_id"), "{err}");
+}

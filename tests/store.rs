@@ -447,3 +447,156 @@ async fn redis_away_is_unavailable_and_its_return_is_noticed() {
         "{e}"
     );
 }
+
+use bftq::server::{FedBack, Feedback, Outcome};
+
+/// The feedback of `step`: its reward and cost, a next state, not done.
+fn fed(step: u64, reward: f64, cost: f64) -> Feedback {
+    Feedback {
+        step,
+        reward,
+        cost,
+        next_state: Some(vec![step as f64, 1.0]),
+        done: false,
+    }
+}
+
+/// Whether two outcomes agree (Redis sums with HINCRBYFLOAT: within 1e-9).
+fn same_outcome(a: &Outcome, b: &Outcome) -> bool {
+    a.budget == b.budget && (a.reward - b.reward).abs() < 1e-9 && (a.cost - b.cost).abs() < 1e-9
+}
+
+#[tokio::test]
+async fn feedback_is_taken_once_per_acted_step_and_done_ends_the_episode() {
+    for (s, _redis) in stores(10).await {
+        let kind = s.kind();
+        let model = m1();
+        let id = s.start(budget(0.5), Some(3), &model).await.unwrap().episode_id;
+        let (live, live_on) = (s.live().await.unwrap(), s.live_on(&model).await.unwrap());
+        assert_eq!((live, live_on), (1, 1), "{kind}");
+        // Nothing acted yet: no step to take feedback for.
+        let step0 = fed(0, 0.5, 0.25);
+        assert_eq!(
+            s.feedback(id, &step0).await.unwrap_err(),
+            StoreError::NotActed { step: 0, next: 0 },
+            "{kind}"
+        );
+        s.act(id, &[0.0, 0.0], None, halve).await.unwrap();
+        let first = s.feedback(id, &step0).await.unwrap();
+        assert_eq!(
+            first,
+            FedBack {
+                repeat: false,
+                model_version: "m1".into(),
+                ended: None,
+            },
+            "{kind}"
+        );
+        // The same again is a repeat; other values are a conflict.
+        let again = s.feedback(id, &step0).await.unwrap();
+        assert!(again.repeat, "{kind}");
+        assert_eq!((&*again.model_version, again.ended), ("m1", None), "{kind}");
+        let others = [
+            Feedback {
+                reward: 1.0,
+                ..step0.clone()
+            },
+            Feedback {
+                cost: 0.5,
+                ..step0.clone()
+            },
+            Feedback {
+                next_state: Some(vec![9.0, 9.0]),
+                ..step0.clone()
+            },
+            Feedback {
+                next_state: None,
+                ..step0.clone()
+            },
+            Feedback {
+                done: true,
+                ..step0.clone()
+            },
+        ];
+        for other in &others {
+            assert_eq!(
+                s.feedback(id, other).await.unwrap_err(),
+                StoreError::FeedbackConflict { step: 0 },
+                "{kind} {other:?}"
+            );
+        }
+        assert!(!s.get(id).await.unwrap().ended, "{kind}: a conflict ends nothing");
+        assert_eq!(
+            s.feedback(id, &fed(1, 1.0, 0.5)).await.unwrap_err(),
+            StoreError::NotActed { step: 1, next: 1 },
+            "{kind}"
+        );
+        // Steps 1, 2 and 3 acted; feedback out of order is taken.
+        for _ in 0..3 {
+            s.act(id, &[0.0, 0.0], None, halve).await.unwrap();
+        }
+        for step in [fed(2, 0.25, 0.0), fed(1, 1.0, 0.5)] {
+            let taken = s.feedback(id, &step).await.unwrap();
+            assert_eq!((taken.repeat, taken.ended), (false, None), "{kind} {step:?}");
+        }
+        assert!(!s.get(id).await.unwrap().ended, "{kind}");
+        // `done` ends the episode with the totals reported.
+        let last = Feedback {
+            done: true,
+            next_state: None,
+            ..fed(3, 0.25, 0.25)
+        };
+        let done = s.feedback(id, &last).await.unwrap();
+        assert!(!done.repeat, "{kind}");
+        assert_eq!(&*done.model_version, "m1", "{kind}");
+        let outcome = done
+            .ended
+            .unwrap_or_else(|| panic!("{kind}: the done feedback did not end the episode"));
+        let expected = Outcome {
+            budget: Some(0.5),
+            reward: 0.5 + 0.25 + 1.0 + 0.25,
+            cost: 0.25 + 0.0 + 0.5 + 0.25,
+        };
+        assert!(
+            same_outcome(&outcome, &expected),
+            "{kind}: {outcome:?}, not {expected:?}"
+        );
+        assert!(s.get(id).await.unwrap().ended, "{kind}");
+        assert_eq!(
+            s.act(id, &[0.0, 0.0], None, halve).await.unwrap_err(),
+            StoreError::EpisodeEnded(id),
+            "{kind}"
+        );
+        assert_eq!(s.end(id).await.unwrap_err(), StoreError::EpisodeEnded(id), "{kind}");
+        assert_eq!(s.live().await.unwrap(), live - 1, "{kind}");
+        assert_eq!(s.live_on(&model).await.unwrap(), live_on - 1, "{kind}");
+        // The done feedback again is a repeat, even now; new feedback is not taken.
+        let repeated = s.feedback(id, &last).await.unwrap();
+        assert_eq!(
+            repeated,
+            FedBack {
+                repeat: true,
+                model_version: "m1".into(),
+                ended: None,
+            },
+            "{kind}"
+        );
+        assert_eq!(
+            s.feedback(id, &fed(4, 0.0, 0.0)).await.unwrap_err(),
+            StoreError::EpisodeEnded(id),
+            "{kind}"
+        );
+        assert_eq!(
+            s.live().await.unwrap(),
+            live - 1,
+            "{kind}: a repeat frees no other slot"
+        );
+        // An episode never created.
+        let unknown: EpisodeId = "00000000000000000000000000000001".parse().unwrap();
+        assert_eq!(
+            s.feedback(unknown, &fed(0, 0.0, 0.0)).await.unwrap_err(),
+            StoreError::UnknownEpisode(unknown),
+            "{kind}"
+        );
+    }
+}

@@ -60,10 +60,12 @@ pub(super) fn to_batch_cmd(a: ToBatchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Whether episode `id` is held out, for a share `share`: by the FNV-1a
-/// hash of its id, so that the same logs split the same way.
+/// Whether episode `id` is held out, for a share `share`: by a hash of its
+/// id (FNV-1a, mixed by SplitMix64 so that ids alike split apart), so that
+/// the same logs split the same way.
 fn held_out(id: &str, share: f64) -> bool {
-    let draw = (crate::hash::fnv1a64(id.as_bytes()) >> 11) as f64 / (1u64 << 53) as f64;
+    let mut h = crate::hash::fnv1a64(id.as_bytes());
+    let draw = (crate::rng::splitmix64(&mut h) >> 11) as f64 / (1u64 << 53) as f64;
     draw < share
 }
 

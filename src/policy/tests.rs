@@ -329,3 +329,37 @@ fn fitted_decisions_value_their_mixture_as_the_full_prediction_does() {
     // (the infeasible path has its own test above).
     assert_eq!((checked, infeasible), (400, 0));
 }
+
+/// Exploration mixes the uniform distribution into the decision and draws
+/// the action from the mixture, with the budget the policy passes on with
+/// that action; without it the decision is the policy's.
+#[test]
+fn exploring_mixes_the_uniform_distribution_into_the_decision() {
+    let policy = crate::fitted_q::tests::policy_of(
+        &crate::fitted_q::tests::gamble_batch(),
+        crate::fitted_q::tests::exact_params(0.2, crate::params::BudgetMode::Feature),
+    );
+    let s0 = crate::fitted_q::tests::one_hot(0, 3);
+    for mode in [Mode::Fitted, Mode::Hull] {
+        let plain = Stepper::new(0.2, 9).decide(&policy, &s0, mode).expect("decides");
+        assert_eq!(
+            Stepper::new(0.2, 9)
+                .decide_exploring(&policy, &s0, mode, 0.0)
+                .expect("decides"),
+            plain
+        );
+        // At 0.2 the policy goes (action 1) for sure: 0.7 x 1 + 0.3 / 2.
+        let mut went = 0;
+        for seed in 0..4000 {
+            let d = Stepper::new(0.2, seed)
+                .decide_exploring(&policy, &s0, mode, 0.3)
+                .expect("decides");
+            assert!((d.probabilities[0] - 0.15).abs() < 1e-9 && (d.probabilities[1] - 0.85).abs() < 1e-9);
+            assert_eq!(d.next_budget, d.next_budgets[d.action]);
+            assert_eq!(d.action_name, policy.action_names()[d.action]);
+            went += usize::from(d.action == 1);
+        }
+        // Binomial(4000, 0.85): sd 22.6; 5 sd either side.
+        assert!((went as f64 - 3400.0).abs() < 113.0, "{went}");
+    }
+}

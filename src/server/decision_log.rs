@@ -4,8 +4,9 @@
 //!
 //! Off the request path: a handler hands its entry to a bounded queue
 //! (`try_send`, never waiting) and a thread of its own serializes and
-//! appends, flushing whenever the queue is empty, so a line reaches the
-//! file within one write of being queued. When the queue is full the entry
+//! appends; under load it writes what gathered every 10 ms (one write for
+//! many lines, and no wake-up per entry), so a line reaches the file within
+//! about 10 ms of being queued. When the queue is full the entry
 //! is dropped, counted in `bftq_decision_log_dropped_total`, and logged (at
 //! most once a second). Files are `decisions-{start}-{instance}-{seq}.jsonl`
 //! (start time UTC, a random instance id, so that replicas can share a
@@ -339,8 +340,14 @@ impl Files {
     }
 }
 
-/// The writer thread: entries as they come, a flush whenever the queue is
-/// empty, until `None` or every sender is gone.
+/// How long the writer lets entries gather between two writes while they
+/// keep coming: one `write` and no wake-up per entry under load, at most
+/// this much delay to the file.
+const GATHER: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// The writer thread: waits for an entry, then, while entries keep coming,
+/// writes what is queued, flushes and sleeps [`GATHER`] (a handler's
+/// `try_send` then never wakes it), until `None` or every sender is gone.
 fn write_all(entries: &Receiver<Message>, mut files: Files, series: &LogSeries) {
     let mut line = Vec::with_capacity(1024);
     let mut write = |entry: &Entry, files: &mut Files| {
@@ -359,23 +366,32 @@ fn write_all(entries: &Receiver<Message>, mut files: Files, series: &LogSeries) 
             }
         }
     };
-    'serve: while let Ok(first) = entries.recv() {
-        let mut message = first;
-        loop {
-            match message {
-                None => break 'serve,
-                Some(entry) => write(&entry, &mut files),
-            }
-            message = match entries.try_recv() {
-                Ok(next) => next,
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => break 'serve,
-            };
-        }
+    let flush = |files: &mut Files| {
         if let Err(e) = files.flush() {
             series.errors.increment(1);
             tracing::warn!("cannot write the decision log: {e}");
             files.current = None;
+        }
+    };
+    // Idle: block until an entry comes.
+    'idle: while let Ok(first) = entries.recv() {
+        let mut next = Ok(first);
+        loop {
+            // Busy: everything queued, one flush, a pause to gather more.
+            loop {
+                match next {
+                    Ok(Some(entry)) => write(&entry, &mut files),
+                    Ok(None) | Err(TryRecvError::Disconnected) => break 'idle,
+                    Err(TryRecvError::Empty) => break,
+                }
+                next = entries.try_recv();
+            }
+            flush(&mut files);
+            std::thread::sleep(GATHER);
+            next = entries.try_recv();
+            if matches!(next, Err(TryRecvError::Empty)) {
+                continue 'idle;
+            }
         }
     }
     if let Err(e) = files.finish() {
