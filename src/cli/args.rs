@@ -94,7 +94,7 @@ pub struct ToBatchArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Put this share of the episodes (by a hash of their id) in
-    /// --holdout-out instead: episodes to evaluate a model trained on --out
+    /// --holdout-out instead (by their seed): episodes to evaluate a model trained on --out
     /// with (`bftq ope`), which estimates on its own training episodes
     /// flatter.
     #[arg(long, requires = "holdout_out", value_name = "SHARE")]

@@ -28,10 +28,11 @@ pub(super) fn to_batch_cmd(a: ToBatchArgs) -> Result<()> {
             if !(share > 0.0 && share < 1.0) {
                 bail!("--holdout {share}: a share strictly between 0 and 1");
             }
-            let (held, kept): (Vec<LoggedRow>, Vec<LoggedRow>) =
-                rows.into_iter().partition(|r| held_out(&r.episode_id, share));
+            let (held, kept): (Vec<LoggedRow>, Vec<LoggedRow>) = rows.into_iter().partition(|r| held_out(r, share));
             if kept.is_empty() || held.is_empty() {
-                bail!("--holdout {share}: one of the two batches would have no episode");
+                bail!(
+                    "--holdout {share}: one of the two batches would have no episode (episodes split by their seed: do they share one?)"
+                );
             }
             write_logged_batch(path, &held)?;
             eprintln!(
@@ -60,11 +61,11 @@ pub(super) fn to_batch_cmd(a: ToBatchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Whether episode `id` is held out, for a share `share`: by a hash of its
-/// id (FNV-1a, mixed by SplitMix64 so that ids alike split apart), so that
-/// the same logs split the same way.
-fn held_out(id: &str, share: f64) -> bool {
-    let mut h = crate::hash::fnv1a64(id.as_bytes());
+/// Whether an episode is held out, for a share `share`: by a hash of its
+/// seed (SplitMix64), so that the same episodes split the same way
+/// whatever ids the server drew for them.
+fn held_out(row: &LoggedRow, share: f64) -> bool {
+    let mut h = row.seed;
     let draw = (crate::rng::splitmix64(&mut h) >> 11) as f64 / (1u64 << 53) as f64;
     draw < share
 }

@@ -47,6 +47,7 @@ struct LogLine {
     budget: Option<f64>,
     action: Option<usize>,
     propensity: Option<f64>,
+    seed: Option<u64>,
     probabilities: Option<Vec<f64>>,
     reward: Option<f64>,
     cost: Option<f64>,
@@ -69,6 +70,7 @@ struct Decided {
     propensity: f64,
     probabilities: Vec<f64>,
     model_version: String,
+    seed: u64,
     at: At,
 }
 
@@ -96,6 +98,8 @@ pub struct LoggedRow {
     pub model_version: String,
     pub episode_id: String,
     pub step: u64,
+    /// The episode's seed.
+    pub seed: u64,
     /// The logging policy's probability of every action.
     pub probabilities: Vec<f64>,
 }
@@ -227,6 +231,7 @@ pub fn join_logs(dir: &Path) -> Result<(Vec<LoggedRow>, JoinReport), LogsError> 
                         propensity: entry.propensity.ok_or_else(|| missing("propensity"))?,
                         probabilities,
                         model_version: entry.model_version,
+                        seed: entry.seed.ok_or_else(|| missing("seed"))?,
                         at: at.clone(),
                     };
                     let key = (id.clone(), entry.step);
@@ -370,6 +375,7 @@ pub fn join_logs(dir: &Path) -> Result<(Vec<LoggedRow>, JoinReport), LogsError> 
                 model_version: d.model_version.clone(),
                 episode_id: id.clone(),
                 step,
+                seed: d.seed,
                 probabilities: d.probabilities.clone(),
             });
         }

@@ -3,7 +3,7 @@
 //! played (its decision log, through `bftq logs to-batch`), before the
 //! candidate serves one episode.
 //!
-//! Two estimators, each with a 95% interval from a bootstrap over episodes:
+//! Three estimators, each with a 95% interval from a bootstrap over episodes:
 //!
 //! - **Fitted-Q evaluation** (`fqe`): Q_r and Q_c of the candidate's own
 //!   budgeted policy, fitted by the same fitted-Q loop and trees as its
@@ -23,6 +23,12 @@
 //!   the episodes. The interval is the bootstrap's 2.5% and 97.5%
 //!   quantiles; the effective sample size is that of the episodes' final
 //!   weights, (Σw)² / Σw².
+//! - **Weighted doubly robust** (`dr`, Thomas and Brunskill 2016): the
+//!   fitted-Q value at the first states, corrected along the episodes by
+//!   the importance-weighted differences between what happened and what
+//!   the fitted Q predicted (r_t − Q(s_t, a_t) + V(s_t)). Where the logs
+//!   cover the candidate, the correction removes the regression's error;
+//!   its interval is the bootstrap's quantiles with the fitted Q kept.
 //!
 //! Coverage: when the batch has the logging policy's probabilities of
 //! every action (`probability_k` columns), the share of the candidate's
@@ -76,7 +82,7 @@ pub struct OpeConfig {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct OpeRow {
     pub budget: f64,
-    /// `fqe` or `pdwis`.
+    /// `fqe`, `dr` or `pdwis`.
     pub method: &'static str,
     pub reward: f64,
     pub reward_low: f64,
@@ -85,7 +91,7 @@ pub struct OpeRow {
     pub cost_low: f64,
     pub cost_high: f64,
     /// The effective sample size: the episodes for `fqe` (each counts
-    /// fully), (Σw)²/Σw² of the final weights for `pdwis`.
+    /// fully), (Σw)²/Σw² of the final weights for `dr` and `pdwis`.
     pub ess: f64,
     pub episodes: usize,
     /// The candidate's probability on actions the logging policy could not
@@ -170,7 +176,8 @@ pub fn off_policy_evaluation(
     let mixtures = fqe.mixtures()?;
     progress("fitted-Q evaluation: fit on every episode");
     let all: Vec<usize> = (0..logged.episodes.len()).collect();
-    let point = fqe.values(&mixtures, logged, &all)?;
+    let qs = fqe.fit(&mixtures, logged, &all);
+    let point = fqe.at_starts(&qs, logged, &all)?;
     let mut resampled = Vec::with_capacity(config.fqe_resamples);
     let mut rng = Rng::stream(config.seed, 1);
     for b in 0..config.fqe_resamples {
@@ -208,7 +215,7 @@ pub fn off_policy_evaluation(
             config
                 .budgets
                 .iter()
-                .map(|&beta| replay(policy, batch, logged, props, beta, config.mode))
+                .map(|&beta| replay(&fqe, &qs, logged, props, beta))
                 .collect::<Result<Vec<_>, _>>()?,
         ),
         None => {
@@ -240,29 +247,36 @@ pub fn off_policy_evaluation(
         });
         if let Some(is) = &is {
             let replayed = &is[j];
-            let (reward, cost) = replayed.estimate(&all, config.gamma, config.gamma_c);
-            let mut rng = Rng::stream(config.seed, 2 + j as u64);
-            let (mut rs, mut cs) = (Vec::new(), Vec::new());
-            for _ in 0..config.is_resamples {
-                let draw: Vec<usize> = (0..all.len()).map(|_| rng.below(all.len())).collect();
-                let (r, c) = replayed.estimate(&draw, config.gamma, config.gamma_c);
-                rs.push(r);
-                cs.push(c);
-            }
             let ess = replayed.ess();
-            rows.push(OpeRow {
-                budget: beta,
-                method: "pdwis",
-                reward,
-                reward_low: quantile(&mut rs, 0.025),
-                reward_high: quantile(&mut rs, 0.975),
-                cost,
-                cost_low: quantile(&mut cs, 0.025),
-                cost_high: quantile(&mut cs, 0.975),
-                ess,
-                episodes: logged.episodes.len(),
-                uncovered,
-            });
+            for method in ["dr", "pdwis"] {
+                let estimate = |draw: &[usize]| match method {
+                    "dr" => replayed.doubly_robust(draw, config.gamma, config.gamma_c),
+                    _ => replayed.estimate(draw, config.gamma, config.gamma_c),
+                };
+                let (reward, cost) = estimate(&all);
+                // The same resamples for both (a stream per budget).
+                let mut rng = Rng::stream(config.seed, 2 + j as u64);
+                let (mut rs, mut cs) = (Vec::new(), Vec::new());
+                for _ in 0..config.is_resamples {
+                    let draw: Vec<usize> = (0..all.len()).map(|_| rng.below(all.len())).collect();
+                    let (r, c) = estimate(&draw);
+                    rs.push(r);
+                    cs.push(c);
+                }
+                rows.push(OpeRow {
+                    budget: beta,
+                    method,
+                    reward,
+                    reward_low: quantile(&mut rs, 0.025),
+                    reward_high: quantile(&mut rs, 0.975),
+                    cost,
+                    cost_low: quantile(&mut cs, 0.025),
+                    cost_high: quantile(&mut cs, 0.975),
+                    ess,
+                    episodes: logged.episodes.len(),
+                    uncovered,
+                });
+            }
             if ess < 0.1 * logged.episodes.len() as f64 {
                 warnings.push(format!(
                     "budget {beta}: importance sampling rests on {ess:.1} effective episodes of {}: the logging policy rarely plays what the candidate plays",
@@ -419,6 +433,13 @@ impl<'a> Fqe<'a> {
         logged: &LoggedEpisodes,
         draw: &[usize],
     ) -> Result<Vec<(f64, f64)>, OpeError> {
+        let qs = self.fit(mixtures, logged, draw);
+        self.at_starts(&qs, logged, draw)
+    }
+
+    /// Q_r and Q_c of the candidate, one per variant, fitted on the rows of
+    /// the episodes `draw`.
+    fn fit(&self, mixtures: &[Mixtures], logged: &LoggedEpisodes, draw: &[usize]) -> Vec<QFunctions> {
         let n_actions = self.policy.n_actions();
         let orig: Vec<usize> = draw.iter().flat_map(|&e| logged.episodes[e].iter().copied()).collect();
         let mut sub = Batch::new(self.batch.state_dim, n_actions);
@@ -428,7 +449,7 @@ impl<'a> Fqe<'a> {
         let by_action = ByAction::new(&sub, n_actions);
         let k = self.grid.len();
         let block = n_actions * k * 2;
-        let qs: Vec<QFunctions> = mixtures
+        mixtures
             .iter()
             .map(|mix| {
                 let bootstrap = |live: &[usize], _select: &[f64], value: &[f64], targets: &mut [f64]| {
@@ -456,7 +477,17 @@ impl<'a> Fqe<'a> {
                 )
                 .0
             })
-            .collect();
+            .collect()
+    }
+
+    /// The mean value of `qs` at the first states of the episodes `draw`,
+    /// per budget: (reward, cost).
+    fn at_starts(
+        &self,
+        qs: &[QFunctions],
+        logged: &LoggedEpisodes,
+        draw: &[usize],
+    ) -> Result<Vec<(f64, f64)>, OpeError> {
         let starts: Vec<&[f64]> = draw.iter().map(|&e| self.batch.state(logged.episodes[e][0])).collect();
         self.budgets
             .iter()
@@ -467,16 +498,9 @@ impl<'a> Fqe<'a> {
                     let d = Stepper::new(beta, 0).decide(self.policy, s0, self.mode)?;
                     let v = d.floor.map_or(0, |f| f.variant.index());
                     qs[v].predict(s0, self.batch.state_dim, &self.grid, &mut out, &mut scratch);
-                    cells.clear();
-                    for (a, &p) in d.probabilities.iter().enumerate() {
-                        if p > 0.0 {
-                            push_cells(a, d.next_budgets[a], p, &self.grid, &mut cells);
-                        }
-                    }
-                    for &(cell, w) in &cells {
-                        r += w * out[cell * 2];
-                        c += w * out[cell * 2 + 1];
-                    }
+                    let (vr, vc) = mixture_value(&out, &d.probabilities, &d.next_budgets, &self.grid, &mut cells);
+                    r += vr;
+                    c += vc;
                 }
                 let n = starts.len() as f64;
                 Ok((r / n, c / n))
@@ -485,24 +509,55 @@ impl<'a> Fqe<'a> {
     }
 }
 
+/// The value of a mixture (probabilities, next budgets) of the actions in
+/// `q` (one state's `A x k x [r, c]` block): Σ_a p_a Q(a, β_a).
+fn mixture_value(
+    q: &[f64],
+    probabilities: &[f64],
+    next_budgets: &[f64],
+    grid: &[f64],
+    cells: &mut Vec<(usize, f64)>,
+) -> (f64, f64) {
+    cells.clear();
+    for (a, &p) in probabilities.iter().enumerate() {
+        if p > 0.0 {
+            push_cells(a, next_budgets[a], p, grid, cells);
+        }
+    }
+    cells.iter().fold((0.0, 0.0), |(r, c), &(cell, w)| {
+        (r + w * q[cell * 2], c + w * q[cell * 2 + 1])
+    })
+}
+
+/// One logged step as the candidate sees it.
+#[derive(Debug, Clone, Copy)]
+struct Weighed {
+    /// The cumulative importance weight, this step's action included.
+    w: f64,
+    /// The fitted (Q_r, Q_c) of the action played.
+    q: (f64, f64),
+    /// The fitted (V_r, V_c) of the candidate's mixture.
+    v: (f64, f64),
+}
+
 /// The candidate replayed along the logged episodes at one budget: its
 /// cumulative importance weight at each step.
 struct Replayed<'a> {
     batch: &'a Batch,
     logged: &'a LoggedEpisodes,
     /// Per episode, per step.
-    weights: Vec<Vec<f64>>,
+    weights: Vec<Vec<Weighed>>,
     uncovered: Option<f64>,
 }
 
 fn replay<'a>(
-    policy: &BudgetedPolicy,
-    batch: &'a Batch,
+    fqe: &Fqe<'a>,
+    qs: &[QFunctions],
     logged: &'a LoggedEpisodes,
     props: &[f64],
     beta: f64,
-    mode: Mode,
 ) -> Result<Replayed<'a>, OpeError> {
+    let (policy, batch, mode, grid) = (fqe.policy, fqe.batch, fqe.mode, &fqe.grid);
     let n_actions = policy.n_actions();
     let per_episode = logged
         .episodes
@@ -510,11 +565,21 @@ fn replay<'a>(
         .map(|rows| {
             let mut stepper = Stepper::new(beta, 0);
             let (mut rho, mut weights, mut uncovered) = (1.0, Vec::with_capacity(rows.len()), 0.0);
+            let (mut out, mut scratch, mut cells) = (Vec::new(), QScratch::default(), Vec::new());
             for &i in rows {
                 let mut d = stepper.decide(policy, batch.state(i), mode)?;
                 let a = batch.actions[i];
                 rho *= d.probabilities[a] / props[i];
-                weights.push(rho);
+                // The fitted Q of the candidate there: of the action played
+                // (with the budget the candidate passes on with it), and of
+                // the candidate's own mixture.
+                let v = d.floor.map_or(0, |f| f.variant.index());
+                qs[v].predict(batch.state(i), batch.state_dim, grid, &mut out, &mut scratch);
+                let value = mixture_value(&out, &d.probabilities, &d.next_budgets, grid, &mut cells);
+                let mut played = vec![0.0; n_actions];
+                played[a] = 1.0;
+                let q = mixture_value(&out, &played, &d.next_budgets, grid, &mut cells);
+                weights.push(Weighed { w: rho, q, v: value });
                 if let Some(logged_p) = &logged.probabilities {
                     let here = &logged_p[i * n_actions..(i + 1) * n_actions];
                     uncovered += d
@@ -558,15 +623,15 @@ impl Replayed<'_> {
             let (mut num_r, mut num_c, mut den) = (0.0, 0.0, 0.0);
             for &e in draw {
                 let w = &self.weights[e];
-                let Some(&last) = w.last() else { continue };
+                let Some(last) = w.last() else { continue };
                 match w.get(t) {
-                    Some(&wt) => {
+                    Some(step) => {
                         let i = self.logged.episodes[e][t];
-                        num_r += wt * self.batch.rewards[i];
-                        num_c += wt * self.batch.costs[i];
-                        den += wt;
+                        num_r += step.w * self.batch.rewards[i];
+                        num_c += step.w * self.batch.costs[i];
+                        den += step.w;
                     }
-                    None => den += last,
+                    None => den += last.w,
                 }
             }
             if den > 0.0 {
@@ -579,9 +644,51 @@ impl Replayed<'_> {
         (r, c)
     }
 
+    /// The weighted doubly robust estimate (Thomas and Brunskill, 2016) over
+    /// the episodes `draw`: the fitted value at the first states, corrected
+    /// at each step t by Σ ŵ_t (r_t − Q(s_t, a_t)) + Σ ŵ_{t−1} V(s_t), ŵ the
+    /// weights normalised over the episodes (an episode that ended adds
+    /// nothing and keeps its last weight). Where the logs cover the
+    /// candidate, the correction removes what the regression got wrong.
+    fn doubly_robust(&self, draw: &[usize], gamma: f64, gamma_c: f64) -> (f64, f64) {
+        let longest = draw.iter().map(|&e| self.weights[e].len()).max().unwrap_or(0);
+        let (mut r, mut c) = (0.0, 0.0);
+        let (mut dr, mut dc) = (1.0, 1.0);
+        for t in 0..longest {
+            let (mut num_r, mut num_c, mut den) = (0.0, 0.0, 0.0);
+            let (mut v_r, mut v_c, mut den_before) = (0.0, 0.0, 0.0);
+            for &e in draw {
+                let w = &self.weights[e];
+                let Some(last) = w.last() else { continue };
+                let before = match t {
+                    0 => 1.0,
+                    _ => w.get(t - 1).map_or(last.w, |s| s.w),
+                };
+                den_before += before;
+                match w.get(t) {
+                    Some(step) => {
+                        let i = self.logged.episodes[e][t];
+                        num_r += step.w * (self.batch.rewards[i] - step.q.0);
+                        num_c += step.w * (self.batch.costs[i] - step.q.1);
+                        den += step.w;
+                        v_r += before * step.v.0;
+                        v_c += before * step.v.1;
+                    }
+                    None => den += last.w,
+                }
+            }
+            let ratio = |num: f64, den: f64| if den > 0.0 { num / den } else { 0.0 };
+            r += dr * (ratio(num_r, den) + ratio(v_r, den_before));
+            c += dc * (ratio(num_c, den) + ratio(v_c, den_before));
+            dr *= gamma;
+            dc *= gamma_c;
+        }
+        (r, c)
+    }
+
     /// (Σw)² / Σw² of the episodes' final weights.
     fn ess(&self) -> f64 {
-        let last: Vec<f64> = self.weights.iter().filter_map(|w| w.last().copied()).collect();
+        let last: Vec<f64> = self.weights.iter().filter_map(|w| w.last().map(|s| s.w)).collect();
         let (s, s2) = last.iter().fold((0.0, 0.0), |(s, s2), w| (s + w, s2 + w * w));
         if s2 > 0.0 { s * s / s2 } else { 0.0 }
     }
@@ -724,6 +831,11 @@ mod tests {
         }
         let is = row(0.2, "pdwis");
         assert!(close(is.reward, 0.55) && close(is.cost, 0.1), "{is:?}");
+        // Exact Q: the doubly robust corrections cancel (at t = 0 the go
+        // episodes' ŵ Q is 0.55, at t = 1 their ŵ V is 0.55 again, and r =
+        // Q at the last step).
+        let dr = row(0.2, "dr");
+        assert!(close(dr.reward, 0.55) && close(dr.cost, 0.1), "{dr:?}");
         assert!(close(is.ess, 2.0), "{is:?}");
         assert_eq!(is.uncovered, Some(0.0));
         let zero = row(0.0, "pdwis");
