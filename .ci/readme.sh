@@ -24,7 +24,7 @@ block() {
   ' README.md
 }
 
-for name in curl train models default-model; do
+for name in curl train models loop default-model; do
   [ -n "$(block "$name")" ] || { echo "README block ci:$name is missing"; exit 1; }
 done
 
@@ -73,6 +73,15 @@ done
 kill -TERM "$server"
 wait "$server"
 server=
+
+echo "--- README block ci:loop (serve with a log, play, logs to a batch, train, ope)"
+block loop > "$work/loop.sh"
+(cd "$work" && bash -euo pipefail loop.sh) > "$work/loop.out" 2>&1 || { cat "$work/loop.out"; exit 1; }
+cat "$work/loop.out"
+for want in 'held out' 'wrote ' ' dr ' ' fqe ' 'pdwis'; do
+  grep -q -- "$want" "$work/loop.out" || { echo "README loop output lacks $want"; exit 1; }
+done
+[ "$(cat "$work"/logs/decisions-*.jsonl | grep -c '"kind":"decision"')" -gt 1000 ] || { echo "the loop's log is short"; exit 1; }
 
 echo "--- README block ci:default-model (must rebuild the embedded model bit for bit)"
 block default-model > "$work/model.sh"

@@ -477,7 +477,8 @@ fn decision(
         "next_budgets": vec![budget; probabilities.len()],
         "next_budget": budget,
         "propensity": probabilities[action],
-        "seed": 7,
+        // An episode's seed from its id: episodes split by seed.
+        "seed": episode.map_or(7, |id| u64::from_str_radix(&id[id.len().saturating_sub(8)..], 16).unwrap_or(7)),
         "mode": "fitted",
         "expected_reward": 0.0,
         "expected_cost": 0.0,

@@ -56,7 +56,7 @@ pub enum Command {
 /// `bftq play`.
 #[derive(Debug, Args)]
 pub struct PlayArgs {
-    /// The server.
+    /// The server (a server still starting is waited for, up to 10 s).
     #[arg(long, default_value = "http://127.0.0.1:8080")]
     pub server: String,
     /// World JSON; default: the built-in 5x5 world.

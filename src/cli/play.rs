@@ -20,6 +20,9 @@ use crate::env::Env;
 use crate::eval::{BudgetResult, Episode, WORLD_STREAM, episode_seed};
 use crate::rng::Rng;
 
+/// How long a refused connection is tried again (a server starting).
+const CONNECT_WAIT: Duration = Duration::from_secs(10);
+
 /// One keep-alive HTTP/1.1 connection, re-opened when the server closes it.
 struct Client {
     host: String,
@@ -38,7 +41,21 @@ impl Client {
 
     fn connect(&mut self) -> Result<&mut BufReader<TcpStream>> {
         if self.stream.is_none() {
-            let tcp = TcpStream::connect(&self.host).with_context(|| format!("connect to {}", self.host))?;
+            // A server started just before may not listen yet: refused
+            // connections are tried again for a while.
+            let deadline = std::time::Instant::now() + CONNECT_WAIT;
+            let tcp = loop {
+                match TcpStream::connect(&self.host) {
+                    Ok(tcp) => break tcp,
+                    Err(e)
+                        if e.kind() == std::io::ErrorKind::ConnectionRefused
+                            && std::time::Instant::now() < deadline =>
+                    {
+                        std::thread::sleep(Duration::from_millis(50));
+                    }
+                    Err(e) => return Err(e).with_context(|| format!("connect to {}", self.host)),
+                }
+            };
             tcp.set_nodelay(true)?;
             tcp.set_read_timeout(Some(Duration::from_secs(30)))?;
             self.stream = Some(BufReader::new(tcp));
