@@ -45,15 +45,7 @@ fn read_log(dir: &Path) -> Vec<(String, Vec<Value>)> {
 
 /// The sum of a counter's series in `/metrics` (every label set).
 async fn counter_total(app: &TestApp, name: &str) -> f64 {
-    let text = app
-        .client
-        .get(app.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.metrics_text().await;
     text.lines()
         .filter(|l| l.starts_with(name) && l[name.len()..].starts_with(['{', ' ']))
         .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())

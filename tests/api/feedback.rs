@@ -13,15 +13,7 @@ async fn feedback(app: &TestApp, id: &str, body: &Value) -> crate::helpers::Answ
 /// A metric's value in `/metrics` (a line `NAME VALUE`, labels included in
 /// `name`), or 0 when absent.
 async fn metric(app: &TestApp, name: &str) -> f64 {
-    let text = app
-        .client
-        .get(app.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.metrics_text().await;
     text.lines()
         .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
         .unwrap_or(0.0)

@@ -18,15 +18,7 @@ fn short_lived(sweep_every: Duration) -> bftq::server::Settings {
 
 /// `bftq_live_episodes` as `/metrics` shows it.
 async fn live(app: &TestApp) -> f64 {
-    let text = app
-        .client
-        .get(app.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.metrics_text().await;
     let line = text.lines().find(|l| l.starts_with("bftq_live_episodes ")).unwrap();
     line.split(' ').nth(1).unwrap().parse().unwrap()
 }

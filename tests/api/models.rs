@@ -361,15 +361,7 @@ async fn a_canary_gets_its_share_of_new_episodes() {
     for id in on_b.iter().take(5) {
         assert_eq!(app.act(id, &[0.0, 0.0], Some(0)).await.status, StatusCode::OK);
     }
-    let metrics = app
-        .client
-        .get(app.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let metrics = app.metrics_text().await;
     let value = |series: &str| {
         metrics
             .lines()

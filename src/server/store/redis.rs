@@ -127,8 +127,9 @@ return 1
 
 /// A step's feedback: `KEYS` episode, live set, ended set, the model's
 /// live set; `ARGV` step, digest, reward, cost, done (0/1), ttl ms, id, max
-/// ended. Returns {0} (gone), {1} (the same feedback again), {2} (ended),
-/// {3, next step} (not acted yet), {4} (other feedback for the step), or
+/// ended. Returns five elements (nil where there is nothing): {0} (gone),
+/// {1} (the same feedback again), {2} (ended), {3, next step} (not acted
+/// yet), {4} (other feedback for the step), or
 /// {5 (taken) or 6 (taken, and the episode ended), record, reward total,
 /// cost total, starting budget}. Feedback is kept as `f:{step}` (its
 /// digest) with the totals `R` and `C`; ending is [`END`]'s.
@@ -136,13 +137,13 @@ const FEEDBACK: &str = r"
 local t = redis.call('TIME')
 local now = t[1] * 1000 + math.floor(t[2] / 1000)
 local cur = redis.call('HMGET', KEYS[1], 's', 'x', 'f:' .. ARGV[1])
-if not cur[1] then return {0} end
+if not cur[1] then return {0, false, false, false, false} end
 if cur[3] then
-  if cur[3] == ARGV[2] then return {1} end
-  return {4}
+  if cur[3] == ARGV[2] then return {1, false, false, false, false} end
+  return {4, false, false, false, false}
 end
-if cur[2] == '1' then return {2} end
-if tonumber(ARGV[1]) >= tonumber(cur[1]) then return {3, cur[1]} end
+if cur[2] == '1' then return {2, false, false, false, false} end
+if tonumber(ARGV[1]) >= tonumber(cur[1]) then return {3, cur[1], false, false, false} end
 redis.call('HSET', KEYS[1], 'f:' .. ARGV[1], ARGV[2])
 local r = redis.call('HINCRBYFLOAT', KEYS[1], 'R', ARGV[3])
 local c = redis.call('HINCRBYFLOAT', KEYS[1], 'C', ARGV[4])
@@ -582,17 +583,22 @@ impl RedisStore {
         )))
     }
 
+    /// The model of episode `id` in this replica's copy of its record, when
+    /// no act holds it (an episode never changes model).
+    fn cached_model(&self, id: EpisodeId) -> Option<String> {
+        self.stripes[id.shard(LOCK_STRIPES)]
+            .try_lock()
+            .ok()
+            .and_then(|c| c.get(&id).map(|r| r.model_version.clone()))
+    }
+
     /// Ends episode `id`.
     pub async fn end(&self, id: EpisodeId) -> Result<(), StoreError> {
         // The model's live set is named by the record (this replica's copy
         // when no act holds it, else Redis's): an episode never changes
         // model. A record this build cannot read names none, and the
         // episode ends all the same.
-        let cached = self.stripes[id.shard(LOCK_STRIPES)]
-            .try_lock()
-            .ok()
-            .and_then(|c| c.get(&id).map(|r| r.model_version.clone()));
-        let model = match cached {
+        let model = match self.cached_model(id) {
             Some(model) => model,
             None => match self.read(id).await {
                 Ok((_, true)) => return Err(StoreError::EpisodeEnded(id)),
@@ -634,11 +640,7 @@ impl RedisStore {
         // The model's live set is named by the record; the script needs it
         // before it reads the record, so it is read first (an episode never
         // changes model).
-        let cached = self.stripes[id.shard(LOCK_STRIPES)]
-            .try_lock()
-            .ok()
-            .and_then(|c| c.get(&id).map(|r| r.model_version.clone()));
-        let model = match cached {
+        let model = match self.cached_model(id) {
             Some(model) => model,
             None => match self.read(id).await {
                 Ok((record, _)) => record.model_version,
