@@ -842,6 +842,29 @@ mod tests {
         assert!(close(zero.reward, 0.0) && close(zero.cost, 0.0), "{zero:?}");
     }
 
+    /// A model with price floors is evaluated variant by variant (the
+    /// first step picks one, later steps follow it): here no floor cuts
+    /// the gamble's hull (its slope is 5.5), so the values are the plain
+    /// policy's.
+    #[test]
+    fn a_model_with_price_floors_is_evaluated_by_its_variants() {
+        let (batch, logged) = uniform_logs();
+        let params = TrainParams {
+            floors: vec![1.0, 2.0],
+            ..exact_params(0.2, BudgetMode::Feature)
+        };
+        let candidate = policy_of(&crate::fitted_q::tests::gamble_batch(), params.clone());
+        assert!(candidate.has_floors());
+        let report = off_policy_evaluation(&candidate, &params, &batch, &logged, &config(&[0.2]), &mut |_| {})
+            .expect("evaluates");
+        for row in &report.rows {
+            assert!(
+                (row.reward - 0.55).abs() < 1e-6 && (row.cost - 0.1).abs() < 1e-6,
+                "{row:?}"
+            );
+        }
+    }
+
     #[test]
     fn a_logging_policy_that_never_plays_an_action_leaves_it_uncovered() {
         let (batch, mut logged) = uniform_logs();
