@@ -959,3 +959,41 @@ fn ope_needs_logged_episodes() {
     ]);
     assert!(err.contains("episode_id"), "{err}");
 }
+
+#[test]
+fn calibrate_compares_a_models_costs_with_an_evaluation_on_held_out_transitions() {
+    let dir = tempfile::tempdir().unwrap();
+    let held = dir.path().join("held.csv");
+    let h = held.to_str().unwrap();
+    // The default model was trained on --seed 1: seed 2 is held out.
+    ok(&["generate", "--transitions", "3000", "--seed", "2", "--out", h]);
+    let out = ok(&[
+        "calibrate",
+        "--model",
+        PAPER,
+        "--data",
+        h,
+        "--budgets",
+        "0,0.1",
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        assert_eq!(r["states"], 3000);
+        let (p, e) = (
+            r["predicted_cost"].as_f64().unwrap(),
+            r["evaluated_cost"].as_f64().unwrap(),
+        );
+        assert!((r["cost_optimism"].as_f64().unwrap() - (e - p)).abs() < 1e-12, "{r}");
+        assert!((0.0..=1.0).contains(&e), "{r}");
+        let bins = r["bins"].as_array().unwrap();
+        assert_eq!(bins.len(), 5);
+        assert_eq!(bins.iter().map(|b| b["states"].as_u64().unwrap()).sum::<u64>(), 3000);
+    }
+    // At β = 0 the model expects no cost.
+    assert!(rows[0]["predicted_cost"].as_f64().unwrap().abs() < 1e-9, "{}", rows[0]);
+    let err = fails(&["calibrate", "--model", PAPER, "--data", h, "--budgets=-1"]);
+    assert!(err.contains("budget -1"), "{err}");
+}

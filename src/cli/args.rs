@@ -51,6 +51,30 @@ pub enum Command {
     /// Estimate a model's reward and cost at each budget from episodes
     /// another policy played (off-policy evaluation), before it serves.
     Ope(OpeArgs),
+    /// Compare what a model expects of its own policy (reward, cost) with a
+    /// fitted-Q evaluation of that policy on transitions it was not trained on.
+    Calibrate(CalibrateArgs),
+}
+
+/// `bftq calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// A batch CSV of transitions the model was not trained on (e.g. `bftq
+    /// generate --seed` another seed, or held-out logs).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Comma-separated budgets.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.05,0.1,0.2,0.3")]
+    pub budgets: Vec<f64>,
+    /// fitted or hull.
+    #[arg(long, default_value = "fitted")]
+    pub mode: Mode,
+    /// Print JSON rows instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `bftq play`.

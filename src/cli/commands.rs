@@ -31,6 +31,7 @@ pub fn run(command: Command) -> Result<()> {
         Command::Experiment(a) => super::experiment::run(a),
         Command::Logs(super::args::LogsCommand::ToBatch(a)) => super::logs::to_batch_cmd(a),
         Command::Ope(a) => super::logs::ope_cmd(a),
+        Command::Calibrate(a) => super::logs::calibrate_cmd(a),
         Command::Play(a) => super::play::play_cmd(a),
     }
 }

@@ -6,9 +6,9 @@ use std::time::Instant;
 use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use super::args::{OpeArgs, ToBatchArgs};
+use super::args::{CalibrateArgs, OpeArgs, ToBatchArgs};
 use crate::dataset::{LoggedRow, join_logs, read_csv, read_logged_episodes, write_logged_batch};
-use crate::eval::{OpeConfig, OpeRow, off_policy_evaluation};
+use crate::eval::{OpeConfig, OpeRow, calibrate, off_policy_evaluation};
 use crate::model::Model;
 
 /// Joins a decision log into a batch CSV (and a held-out one); what was
@@ -164,4 +164,53 @@ fn table(rows: &[OpeRow]) -> String {
         ));
     }
     out
+}
+
+/// A model's own estimates against a fitted-Q evaluation of its policy on
+/// held-out transitions.
+pub(super) fn calibrate_cmd(a: CalibrateArgs) -> Result<()> {
+    if let Some(b) = a.budgets.iter().find(|b| !(b.is_finite() && **b >= 0.0)) {
+        bail!("budget {b} is not a finite number >= 0");
+    }
+    let model = Model::load(&a.model)?;
+    let batch = read_csv(&a.data, Some(model.policy.n_actions()))?;
+    if format!("{:016x}", batch.fingerprint()) == model.info.data_fingerprint {
+        eprintln!(
+            "bftq: warning: {} is the batch the model was trained on: calibrate on transitions it has not seen",
+            a.data.display()
+        );
+    }
+    eprintln!(
+        "fitted-Q evaluation of the model's policy on {} transitions ({} iterations)",
+        batch.len(),
+        model.info.params.iterations
+    );
+    let rows = calibrate(&model.policy, &model.info.params, &batch, &a.budgets, a.mode)?;
+    if a.json {
+        say!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    let mut out = format!(
+        "{:>8} {:>10} {:>10} {:>10} {:>10} {:>10}  cost by fifths of the predicted (predicted → evaluated)",
+        "budget", "cost pred", "cost eval", "optimism", "reward pred", "reward eval"
+    );
+    for r in &rows {
+        let bins: Vec<String> = r
+            .bins
+            .iter()
+            .map(|b| format!("{:.3}→{:.3}", b.predicted_cost, b.evaluated_cost))
+            .collect();
+        out.push_str(&format!(
+            "\n{:>8} {:>10.4} {:>10.4} {:>+10.4} {:>10.4} {:>10.4}  {}",
+            r.budget,
+            r.predicted_cost,
+            r.evaluated_cost,
+            r.cost_optimism,
+            r.predicted_reward,
+            r.evaluated_reward,
+            bins.join(" ")
+        ));
+    }
+    say!("{out}");
+    Ok(())
 }

@@ -13,7 +13,10 @@ mod suite;
 mod world_plot;
 
 pub use experiment::{ExperimentConfig, MethodPoint, Tick, fig6, fig7, fig8, random_world};
-pub use ope::{LoggedEpisodes, OpeConfig, OpeError, OpeReport, OpeRow, off_policy_evaluation};
+pub use ope::{
+    CalibrationBin, CalibrationRow, LoggedEpisodes, OpeConfig, OpeError, OpeReport, OpeRow, calibrate,
+    off_policy_evaluation,
+};
 pub use plot::{Series, SvgPlot};
 pub use rollout::{BudgetResult, Episode, StepRecord, WORLD_STREAM, episode_seed, evaluate, rollout};
 pub use suite::{

@@ -139,20 +139,7 @@ pub fn off_policy_evaluation(
     progress: &mut dyn FnMut(&str),
 ) -> Result<OpeReport, OpeError> {
     let n_actions = policy.n_actions();
-    if batch.state_dim != policy.state_dim() {
-        return Err(OpeError::StateDim {
-            batch: batch.state_dim,
-            model: policy.state_dim(),
-        });
-    }
-    if let Some(&action) = batch.actions.iter().find(|&&a| a >= n_actions) {
-        return Err(OpeError::Action { action, n_actions });
-    }
-    let mut seen = vec![false; n_actions];
-    batch.actions.iter().for_each(|&a| seen[a] = true);
-    if let Some(action) = seen.iter().position(|s| !s) {
-        return Err(OpeError::UnseenAction { action });
-    }
+    check_batch(policy, batch)?;
     if logged.episodes.is_empty() {
         return Err(OpeError::NoEpisodes);
     }
@@ -294,6 +281,139 @@ pub fn off_policy_evaluation(
         }
     }
     Ok(OpeReport { rows, warnings })
+}
+
+/// One budget of `bftq calibrate`: what a model expects of its own policy
+/// at held-out states, against a fitted-Q evaluation of that policy on the
+/// held-out transitions.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationRow {
+    pub budget: f64,
+    /// The held-out states the means are over.
+    pub states: usize,
+    /// The model's own estimates (`expected_reward`, `expected_cost` of its
+    /// decisions), averaged over the states.
+    pub predicted_reward: f64,
+    pub predicted_cost: f64,
+    /// Fitted-Q evaluation of its policy on the held-out transitions, at
+    /// the same states and budget.
+    pub evaluated_reward: f64,
+    pub evaluated_cost: f64,
+    /// evaluated − predicted cost: above 0, the model expects to spend less
+    /// than its policy does.
+    pub cost_optimism: f64,
+    /// predicted − evaluated reward: above 0, it expects to earn more.
+    pub reward_optimism: f64,
+    /// The states in five bins by predicted cost (fifths): per bin, the
+    /// mean predicted and the mean evaluated cost.
+    pub bins: Vec<CalibrationBin>,
+}
+
+/// A bin of [`CalibrationRow::bins`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibrationBin {
+    pub states: usize,
+    pub predicted_cost: f64,
+    pub evaluated_cost: f64,
+}
+
+/// `bftq calibrate`: `policy`'s own estimates at the states of `batch`
+/// (transitions it was not trained on) against a fitted-Q evaluation of
+/// its policy on them (with `params`' regressor, discounts and
+/// iterations), per budget.
+pub fn calibrate(
+    policy: &BudgetedPolicy,
+    params: &TrainParams,
+    batch: &Batch,
+    budgets: &[f64],
+    mode: Mode,
+) -> Result<Vec<CalibrationRow>, OpeError> {
+    check_batch(policy, batch)?;
+    let config = OpeConfig {
+        budgets: budgets.to_vec(),
+        mode,
+        gamma: params.gamma,
+        gamma_c: params.gamma_c,
+        iterations: Some(params.iterations),
+        fqe_resamples: 0,
+        is_resamples: 0,
+        seed: 0,
+    };
+    let fqe = Fqe::new(policy, params, batch, &config, params.iterations.max(1))?;
+    let mixtures = fqe.mixtures()?;
+    // Each transition on its own: no episodes are needed to fit.
+    let single = LoggedEpisodes {
+        episodes: (0..batch.len()).map(|i| vec![i]).collect(),
+        propensities: None,
+        probabilities: None,
+    };
+    let all: Vec<usize> = (0..batch.len()).collect();
+    let qs = fqe.fit(&mixtures, &single, &all);
+    let grid = policy.grid();
+    budgets
+        .iter()
+        .map(|&beta| {
+            let mut per_state = (0..batch.len())
+                .into_par_iter()
+                .map(|i| {
+                    let s = batch.state(i);
+                    let d = Stepper::new(beta, 0).decide(policy, s, mode)?;
+                    let v = d.floor.map_or(0, |f| f.variant.index());
+                    let (mut out, mut scratch, mut cells) = (Vec::new(), QScratch::default(), Vec::new());
+                    qs[v].predict(s, batch.state_dim, grid, &mut out, &mut scratch);
+                    let (r, c) = mixture_value(&out, &d.probabilities, &d.next_budgets, grid, &mut cells);
+                    Ok((d.expected_reward, d.expected_cost, r, c))
+                })
+                .collect::<Result<Vec<_>, PolicyError>>()?;
+            let n = per_state.len().max(1) as f64;
+            let mean = |pick: fn(&(f64, f64, f64, f64)) -> f64| per_state.iter().map(pick).sum::<f64>() / n;
+            let (pr, pc, er, ec) = (mean(|x| x.0), mean(|x| x.1), mean(|x| x.2), mean(|x| x.3));
+            per_state.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let fifth = per_state.len().div_ceil(5).max(1);
+            let bins = per_state
+                .chunks(fifth)
+                .map(|bin| {
+                    let m = bin.len() as f64;
+                    CalibrationBin {
+                        states: bin.len(),
+                        predicted_cost: bin.iter().map(|x| x.1).sum::<f64>() / m,
+                        evaluated_cost: bin.iter().map(|x| x.3).sum::<f64>() / m,
+                    }
+                })
+                .collect();
+            Ok(CalibrationRow {
+                budget: beta,
+                states: per_state.len(),
+                predicted_reward: pr,
+                predicted_cost: pc,
+                evaluated_reward: er,
+                evaluated_cost: ec,
+                cost_optimism: ec - pc,
+                reward_optimism: pr - er,
+                bins,
+            })
+        })
+        .collect()
+}
+
+/// The batch's states and actions fit the model, and every action is in it.
+fn check_batch(policy: &BudgetedPolicy, batch: &Batch) -> Result<(), OpeError> {
+    let n_actions = policy.n_actions();
+    if batch.state_dim != policy.state_dim() {
+        return Err(OpeError::StateDim {
+            batch: batch.state_dim,
+            model: policy.state_dim(),
+        });
+    }
+    if let Some(&action) = batch.actions.iter().find(|&&a| a >= n_actions) {
+        return Err(OpeError::Action { action, n_actions });
+    }
+    let mut seen = vec![false; n_actions];
+    batch.actions.iter().for_each(|&a| seen[a] = true);
+    if let Some(action) = seen.iter().position(|s| !s) {
+        return Err(OpeError::UnseenAction { action });
+    }
+    Ok(())
 }
 
 /// Fitted-Q evaluation of one candidate on one batch.
@@ -890,6 +1010,35 @@ mod tests {
             "{:?}",
             report.warnings
         );
+    }
+
+    /// By hand: a model trained where going at s2 cost nothing (a lucky
+    /// batch) expects go, go from s0 to cost 0.5 x 0.1 = 0.05 at β = 0.2;
+    /// on the held-out gamble (going at s2 costs 0.1) its policy costs 0.1
+    /// from s0, s1 and s2 alike. Over the 9 held-out states (5 at s0, 2 at
+    /// s1, 2 at s2) it predicts (5 x 0.05 + 2 x 0.1 + 0) / 9 = 0.05 and
+    /// spends 0.1: an optimism of 0.05. The model of the held-out gamble
+    /// itself predicts what it spends.
+    #[test]
+    fn calibration_finds_a_lucky_models_optimism_by_hand() {
+        let (held_out, _) = uniform_logs();
+        let params = exact_params(0.2, BudgetMode::Feature);
+        let mut lucky = crate::fitted_q::tests::gamble_batch();
+        let s2_go = (0..lucky.len())
+            .find(|&i| lucky.state(i)[2] == 1.0 && lucky.actions[i] == 1)
+            .expect("the gamble goes at s2");
+        lucky.costs[s2_go] = 0.0;
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-6;
+        let optimist = policy_of(&lucky, params.clone());
+        let rows = calibrate(&optimist, &params, &held_out, &[0.2], Mode::Hull).expect("calibrates");
+        let r = &rows[0];
+        assert_eq!(r.states, 9);
+        assert!(close(r.predicted_cost, 0.05) && close(r.evaluated_cost, 0.1), "{r:?}");
+        assert!(close(r.cost_optimism, 0.05), "{r:?}");
+        let honest = policy_of(&crate::fitted_q::tests::gamble_batch(), params.clone());
+        let rows = calibrate(&honest, &params, &held_out, &[0.2], Mode::Hull).expect("calibrates");
+        assert!(close(rows[0].cost_optimism, 0.0), "{:?}", rows[0]);
+        assert!(close(rows[0].reward_optimism, 0.0), "{:?}", rows[0]);
     }
 
     #[test]
