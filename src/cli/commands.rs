@@ -190,16 +190,22 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
         Algorithm::Bftq => a.budgets.clone(),
     };
     let results = evaluate(&model.policy, &world, &budgets, a.episodes, a.mode, a.seed)?;
-    if a.json {
-        say!("{}", serde_json::to_string_pretty(&results)?);
-    } else {
-        let mut table = Vec::new();
-        print_table(&results, &mut table)?;
-        say!("{}", String::from_utf8_lossy(&table).trim_end());
-    }
+    say_results(&results, a.json)?;
     if let Some(path) = &a.plot {
         let plot = frontier_plot(&results, &format!("{} ({})", a.model.display(), a.mode));
         std::fs::write(path, plot.render()).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Evaluation results on stdout: JSON, or a table.
+pub(super) fn say_results(results: &[BudgetResult], json: bool) -> Result<()> {
+    if json {
+        say!("{}", serde_json::to_string_pretty(results)?);
+    } else {
+        let mut table = Vec::new();
+        print_table(results, &mut table)?;
+        say!("{}", String::from_utf8_lossy(&table).trim_end());
     }
     Ok(())
 }

@@ -315,20 +315,6 @@ fn frontier(o: &OptimumReport) -> Vec<(f64, f64)> {
     f
 }
 
-/// The optimum's reward at `cost`, linear between its points (its last
-/// point beyond them).
-fn reward_at_cost(f: &[(f64, f64)], cost: f64) -> f64 {
-    let i = f.partition_point(|p| p.0 <= cost);
-    match i {
-        0 => f.first().map_or(0.0, |p| p.1),
-        i if i == f.len() => f[i - 1].1,
-        i => {
-            let (a, b) = (f[i - 1], f[i]);
-            a.1 + (b.1 - a.1) * (cost - a.0) / (b.0 - a.0)
-        }
-    }
-}
-
 fn optimum_series(o: &OptimumReport) -> Series {
     Series {
         name: format!("optimum (LP, spacing {:.2}, simulated)", o.spacing),
@@ -404,7 +390,7 @@ fn write_table(points: &[MethodPoint], optimum: Option<&OptimumReport>, out: &mu
                 )?,
                 None => write!(out, " | | | |")?,
             }
-            let at_cost = reward_at_cost(f, p.cost_mean);
+            let at_cost = crate::eval::reward_at_cost(f, p.cost_mean);
             write!(out, " {at_cost:.3} | {:+.3} |", at_cost - p.reward_mean)?;
         }
         writeln!(out)?;

@@ -14,7 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 
 use super::args::PlayArgs;
-use super::commands::print_table;
+use super::commands::say_results;
 use super::load_world;
 use crate::env::Env;
 use crate::eval::{BudgetResult, Episode, WORLD_STREAM, episode_seed};
@@ -159,14 +159,7 @@ pub(super) fn play_cmd(a: PlayArgs) -> Result<()> {
         results.push(BudgetResult::of(budget, &episodes));
     }
     bar.finish_and_clear();
-    if a.json {
-        say!("{}", serde_json::to_string_pretty(&results)?);
-    } else {
-        let mut table = Vec::new();
-        print_table(&results, &mut table)?;
-        say!("{}", String::from_utf8_lossy(&table).trim_end());
-    }
-    Ok(())
+    say_results(&results, a.json)
 }
 
 /// One episode over HTTP: start, then act and feed back each step; an
@@ -184,13 +177,7 @@ fn play_one(client: &mut Client, world: &dyn Env, budget: f64, seed: u64) -> Res
         .to_string();
     let mut state = world.start();
     let mut rng = Rng::stream(seed, WORLD_STREAM);
-    let mut ep = Episode {
-        reward: 0.0,
-        cost: 0.0,
-        length: 0,
-        last_state: Vec::new(),
-        steps: Vec::new(),
-    };
+    let mut ep = Episode::empty();
     let mut ended = false;
     for t in 0..world.horizon() {
         let acted = client.expect(

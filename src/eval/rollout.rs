@@ -40,6 +40,19 @@ pub struct Episode {
     pub steps: Vec<StepRecord>,
 }
 
+impl Episode {
+    /// An episode before its first step.
+    pub fn empty() -> Self {
+        Episode {
+            reward: 0.0,
+            cost: 0.0,
+            length: 0,
+            last_state: Vec::new(),
+            steps: Vec::new(),
+        }
+    }
+}
+
 /// Plays one episode from the start state with `budget` and `seed`: the
 /// policy's step `k` draws from stream `k` of the seed (a [`Stepper`]), the
 /// simulator from stream [`WORLD_STREAM`].
@@ -54,13 +67,7 @@ pub fn rollout(
     let mut state = env.start();
     let mut stepper = Stepper::new(budget, seed);
     let mut world = Rng::stream(seed, WORLD_STREAM);
-    let mut ep = Episode {
-        reward: 0.0,
-        cost: 0.0,
-        length: 0,
-        last_state: Vec::new(),
-        steps: Vec::new(),
-    };
+    let mut ep = Episode::empty();
     for _ in 0..env.horizon() {
         let d = stepper.decide(policy, &state, mode)?;
         let step = env.step(&state, d.action, &mut world);

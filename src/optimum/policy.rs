@@ -137,13 +137,7 @@ impl LatticePolicy {
             .map(|e| {
                 let mut rng = Rng::stream(seed, e);
                 let mut state = world.start();
-                let mut ep = Episode {
-                    reward: 0.0,
-                    cost: 0.0,
-                    length: 0,
-                    last_state: Vec::new(),
-                    steps: Vec::new(),
-                };
+                let mut ep = Episode::empty();
                 let mut fallbacks = 0;
                 for t in 0..world.horizon() {
                     let (p, fell_back) = self.decide(t, [state[0], state[1]]);
