@@ -223,6 +223,11 @@ pub struct TrainArgs {
     /// Cross-fitted targets (double Q): two folds value each other's choices. [default: false]
     #[arg(long)]
     pub cross_fit: Option<bool>,
+    /// BFTQ: read every Q_c as the trees' mean plus this many times their
+    /// standard deviation (an upper bound where they disagree on the cost),
+    /// in training and serving. [default: 0]
+    #[arg(long)]
+    pub cost_kappa: Option<f64>,
     /// BFTQ: comma-separated price floors (> 0, increasing), each trained as
     /// a variant beside the plain policy; past an episode's first step its
     /// variant never buys reward at less than its floor per unit of expected

@@ -69,6 +69,7 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         tolerance,
         budget_mode,
         cross_fit,
+        cost_kappa,
         floors,
         seed
     );

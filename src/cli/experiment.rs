@@ -62,6 +62,14 @@ pub struct ExperimentArgs {
     /// BFTQ: comma-separated price floors, as `bftq train --floors`. [default: none]
     #[arg(long, value_delimiter = ',')]
     pub floors: Option<Vec<f64>>,
+    /// The suite's methods, comma-separated, of bftq-fitted, bftq-hull,
+    /// bftq-floors and ftq. [default: all]
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Option<Vec<String>>,
+    /// The suite's BFTQ methods: Q_c read as an upper bound, as `bftq
+    /// train --cost-kappa`. [default: 0]
+    #[arg(long)]
+    pub cost_kappa: Option<f64>,
     /// Cross-fitted targets for BFTQ and FTQ, as `bftq train --cross-fit`. [default: false]
     #[arg(long)]
     pub cross_fit: Option<bool>,
@@ -143,6 +151,12 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = &a.floors {
         cfg.floors = v.clone();
+    }
+    if let Some(v) = &a.methods {
+        cfg.methods = v.clone();
+    }
+    if let Some(v) = a.cost_kappa {
+        cfg.train.cost_kappa = v;
     }
     if let Some(v) = a.trees {
         cfg.train.regressor.trees = v;

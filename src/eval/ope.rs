@@ -475,6 +475,7 @@ impl<'a> Fqe<'a> {
         let params = TrainParams {
             iterations,
             cross_fit: false,
+            cost_kappa: 0.0,
             floors: Vec::new(),
             ..params.clone()
         }

@@ -47,6 +47,9 @@ pub struct SuiteConfig {
     pub optimum_spacing: f64,
     pub optimum_episodes: usize,
     pub seed: u64,
+    /// The methods run, of [`SUITE_METHODS`], in table order (empty: all).
+    #[serde(default)]
+    pub methods: Vec<String>,
 }
 
 impl Default for SuiteConfig {
@@ -63,6 +66,7 @@ impl Default for SuiteConfig {
             optimum_spacing: 0.25,
             optimum_episodes: 2000,
             seed: 0,
+            methods: Vec::new(),
         }
     }
 }
@@ -158,28 +162,72 @@ fn train(
         seed,
         floors: floors.to_vec(),
         action_names: Some(world.action_names()),
+        // FTQ has no bound on its cost: the setting is BFTQ's.
+        cost_kappa: if algo == Algorithm::Bftq {
+            cfg.train.cost_kappa
+        } else {
+            0.0
+        },
         ..cfg.train.clone()
     };
     Model::train(&batch, params, &mut ())
 }
 
-/// Every method's result per budget on one world and batch.
+/// The methods a configuration runs, in table order.
+fn selected(cfg: &SuiteConfig) -> Vec<&'static str> {
+    SUITE_METHODS
+        .iter()
+        .copied()
+        .filter(|m| cfg.methods.is_empty() || cfg.methods.iter().any(|c| c == m))
+        .collect()
+}
+
+/// Each selected method's result per budget on one world and batch.
 fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> crate::Result<Vec<Vec<BudgetResult>>> {
     // Test episodes of their own stream, apart from the batch's.
     let eval_seed = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let bftq = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &[])?;
-    let fitted = evaluate(&bftq.policy, world, &cfg.budgets, cfg.episodes, Mode::Fitted, eval_seed)?;
-    let hull = evaluate(&bftq.policy, world, &cfg.budgets, cfg.episodes, Mode::Hull, eval_seed)?;
-    let floored = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &cfg.floors)?;
-    let floors = evaluate(
-        &floored.policy,
-        world,
-        &cfg.budgets,
-        cfg.episodes,
-        Mode::Fitted,
-        eval_seed,
-    )?;
-    // FTQ: each λ's own estimates at the start pick the λ of each budget.
+    let mut out = Vec::new();
+    let run = |m: &str| selected(cfg).contains(&m);
+    if run("bftq-fitted") || run("bftq-hull") {
+        let bftq = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &[])?;
+        for (name, mode) in [("bftq-fitted", Mode::Fitted), ("bftq-hull", Mode::Hull)] {
+            if run(name) {
+                out.push(evaluate(
+                    &bftq.policy,
+                    world,
+                    &cfg.budgets,
+                    cfg.episodes,
+                    mode,
+                    eval_seed,
+                )?);
+            }
+        }
+    }
+    if run("bftq-floors") {
+        let floored = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &cfg.floors)?;
+        out.push(evaluate(
+            &floored.policy,
+            world,
+            &cfg.budgets,
+            cfg.episodes,
+            Mode::Fitted,
+            eval_seed,
+        )?);
+    }
+    if run("ftq") {
+        out.push(ftq_by_estimates(world, cfg, transitions, seed, eval_seed)?);
+    }
+    Ok(out)
+}
+
+/// FTQ: each λ's own estimates at the start pick the λ of each budget.
+fn ftq_by_estimates(
+    world: &World,
+    cfg: &SuiteConfig,
+    transitions: usize,
+    seed: u64,
+    eval_seed: u64,
+) -> crate::Result<Vec<BudgetResult>> {
     let mut ftq = Vec::new();
     for &lambda in &cfg.lambdas {
         let model = train(world, cfg, transitions, seed, Algorithm::Ftq, lambda, &[])?;
@@ -199,7 +247,7 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
         r.over_budget_fraction = f64::NAN;
         picked.push(r);
     }
-    Ok(vec![fitted, hull, floors, picked])
+    Ok(picked)
 }
 
 fn invalid(field: &str, message: &str) -> crate::Error {
@@ -262,12 +310,16 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
             return Err(invalid(field, "must not be empty or 0"));
         }
     }
+    if let Some(m) = cfg.methods.iter().find(|m| !SUITE_METHODS.contains(&m.as_str())) {
+        let message = format!("unknown method {m:?}; the methods: {}", SUITE_METHODS.join(", "));
+        return Err(invalid("methods", &message));
+    }
+    let names = selected(cfg);
     let steps = cfg.worlds * (cfg.transitions.len() + 1);
     let mut done = 0;
     let mut optima = Vec::new();
     // [size][method][world] -> per-budget results
-    let mut results: Vec<Vec<Vec<Vec<BudgetResult>>>> =
-        vec![vec![Vec::new(); SUITE_METHODS.len()]; cfg.transitions.len()];
+    let mut results: Vec<Vec<Vec<Vec<BudgetResult>>>> = vec![vec![Vec::new(); names.len()]; cfg.transitions.len()];
     for k in 0..cfg.worlds {
         let (world, world_seed) = suite_world(cfg.seed, k);
         optima.push(world_optimum(&world, world_seed, cfg)?);
@@ -284,7 +336,7 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
     }
     let mut rows = Vec::new();
     for (t, &transitions) in cfg.transitions.iter().enumerate() {
-        for (m, method) in SUITE_METHODS.iter().enumerate() {
+        for (m, method) in names.iter().enumerate() {
             for (j, &budget) in cfg.budgets.iter().enumerate() {
                 let per_world: Vec<BudgetResult> = results[t][m].iter().map(|w| w[j].clone()).collect();
                 let n = per_world.len() as f64;

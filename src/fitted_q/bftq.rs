@@ -9,7 +9,7 @@ use super::{ByAction, FloorReport, Observer, TrainReport, fit_seed};
 use crate::dataset::Batch;
 use crate::hull::Hull;
 use crate::params::ValidTrainParams;
-use crate::policy::{BudgetModel, PolicyTargets, QFunctions, QScratch, Variant, hull_points};
+use crate::policy::{BudgetModel, PolicyTargets, QFunctions, QScratch, Variant, hull_points, zero_budget_actions};
 use crate::regressor::Rows;
 
 /// Runs BFTQ on `batch`: the plain policy, then one variant per price floor.
@@ -54,38 +54,102 @@ fn train_variant(
     let grid = params.grid();
     let (gamma, gamma_c) = (p.gamma, p.gamma_c);
     let block = n_actions * grid.len() * 2;
+    let free = free_actions(batch, by_action);
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
-        bellman_targets(live, select, value, block, grid, floor, gamma, gamma_c, targets);
+        let solve = Solve {
+            grid,
+            floor,
+            free: &free,
+        };
+        bellman_targets(live, select, value, block, &solve, gamma, gamma_c, targets);
     };
     let (q, mut report) = iterate(batch, n_actions, by_action, grid, params, obs, &bootstrap);
     obs.stage("fitting π and b");
     let t = Instant::now();
-    let pi_b = fit_policy(batch, n_actions, &q, params, floor);
+    let pi_b = fit_policy(
+        batch,
+        n_actions,
+        &q,
+        params,
+        &Solve {
+            grid,
+            floor,
+            free: &free,
+        },
+    );
     report.policy_fit_s = t.elapsed().as_secs_f64();
     report.total_s = started.elapsed().as_secs_f64();
     (q, pi_b, report)
 }
 
+/// The actions whose cost was 0 in every row of the batch: the free
+/// actions, the only ones a zero budget plays while there is one
+/// ([`crate::policy::BudgetedPolicy::free_actions`] reads the same set off
+/// the trained Q_c, whose every leaf is then 0 with a zero budget).
+fn free_actions(batch: &Batch, by_action: &ByAction) -> Vec<bool> {
+    by_action
+        .rows
+        .iter()
+        .map(|rows| !rows.is_empty() && rows.iter().all(|&i| batch.costs[i] == 0.0))
+        .collect()
+}
+
+/// SOLVE as training runs it at one state: on the hull of the state's
+/// (Q_c, Q_r) points cut at the price `floor`, and with a zero budget by
+/// the serving rule ([`zero_budget_actions`]: the free actions only, the
+/// one with the most Q_r), so that a zero budget is valued as it is played.
+struct Solve<'a> {
+    grid: &'a [f64],
+    floor: f64,
+    free: &'a [bool],
+}
+
+impl Solve<'_> {
+    /// Calls `end(action, grid index, probability)` for every end of the
+    /// mixture at each grid budget, grid budget `j` after `j - 1`, with `j`
+    /// first passed to `at`. `block` is the state's predictions
+    /// (`[action][grid budget][q_r, q_c]`).
+    fn each(
+        &self,
+        block: &[f64],
+        points: &mut Vec<crate::hull::Point>,
+        hull: &mut Hull,
+        mut end: impl FnMut(usize, usize, usize, f64),
+    ) {
+        let k = self.grid.len();
+        let n = block.len() / (2 * k);
+        let zero: Vec<(f64, f64)> = (0..n).map(|a| (block[a * k * 2], block[a * k * 2 + 1])).collect();
+        let (_, best) = zero_budget_actions(&zero, self.free);
+        end(0, best, 0, 1.0);
+        hull_points(block, self.grid, points);
+        hull.rebuild(points);
+        hull.price_floor(self.floor);
+        for (j, &b) in self.grid.iter().enumerate().skip(1) {
+            for (e, p) in hull.solve(b).ends() {
+                end(j, e.action, self.grid.partition_point(|g| *g < e.budget), p);
+            }
+        }
+    }
+}
+
 /// Adds `γ V_r(s', β_j)` and `γ_c V_c(s', β_j)` to the targets of the live
-/// rows. The mixture is chosen by SOLVE on the hull of `q_select` at the next
-/// state (one hull per next state, read at every grid budget) and valued with
+/// rows. The mixture is chosen by [`Solve`] on `q_select` at the next state
+/// (one hull per next state, read at every grid budget) and valued with
 /// `q_value` at the same points: the same Q-functions for plain BFTQ, the
 /// other fold's for cross-fitted targets, whose errors are independent of
-/// the choice. With a price `floor`, the hull is cut where its slope falls
-/// below it ([`Hull::price_floor`]).
+/// the choice.
 #[allow(clippy::too_many_arguments)]
 fn bellman_targets(
     live: &[usize],
     q_select: &[f64],
     q_value: &[f64],
     block: usize,
-    grid: &[f64],
-    floor: f64,
+    solve: &Solve<'_>,
     gamma: f64,
     gamma_c: f64,
     targets: &mut [f64],
 ) {
-    let k = grid.len();
+    let k = solve.grid.len();
     let k2 = k * 2;
     let additions: Vec<f64> = q_select
         .par_chunks(block)
@@ -93,20 +157,12 @@ fn bellman_targets(
         .map_init(
             || (Vec::new(), Hull::default()),
             |(points, hull), (select, value)| {
-                hull_points(select, grid, points);
-                hull.rebuild(points);
-                hull.price_floor(floor);
-                let mut add = Vec::with_capacity(k2);
-                for &b in grid {
-                    let (mut v_r, mut v_c) = (0.0, 0.0);
-                    for (end, p) in hull.solve(b).ends() {
-                        let j = (end.action * k + grid.partition_point(|g| *g < end.budget)) * 2;
-                        v_r += p * value[j];
-                        v_c += p * value[j + 1];
-                    }
-                    add.push(gamma * v_r);
-                    add.push(gamma_c * v_c);
-                }
+                let mut add = vec![0.0; k2];
+                solve.each(select, points, hull, |j, action, at, p| {
+                    let i = (action * k + at) * 2;
+                    add[j * 2] += gamma * p * value[i];
+                    add[j * 2 + 1] += gamma_c * p * value[i + 1];
+                });
                 add
             },
         )
@@ -120,9 +176,14 @@ fn bellman_targets(
     }
 }
 
-/// SOLVE (cut at `floor`) at every batch state and grid budget, then one
-/// fit of π and b.
-fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTrainParams, floor: f64) -> BudgetModel {
+/// [`Solve`] at every batch state and grid budget, then one fit of π and b.
+fn fit_policy(
+    batch: &Batch,
+    n_actions: usize,
+    q: &QFunctions,
+    params: &ValidTrainParams,
+    solve: &Solve<'_>,
+) -> BudgetModel {
     let p = params.get();
     let grid = params.grid();
     let d = batch.state_dim;
@@ -134,17 +195,12 @@ fn fit_policy(batch: &Batch, n_actions: usize, q: &QFunctions, params: &ValidTra
         .map_init(
             || (Vec::new(), Hull::default()),
             |(points, hull), q_block| {
-                hull_points(q_block, grid, points);
-                hull.rebuild(points);
-                hull.price_floor(floor);
                 let mut out = vec![0.0; grid.len() * width];
-                for (j, &b) in grid.iter().enumerate() {
+                solve.each(q_block, points, hull, |j, action, at, prob| {
                     let row = &mut out[j * width..(j + 1) * width];
-                    for (end, prob) in hull.solve(b).ends() {
-                        row[end.action] += prob;
-                        row[n_actions + end.action] += prob * end.budget;
-                    }
-                }
+                    row[action] += prob;
+                    row[n_actions + action] += prob * grid[at];
+                });
                 out
             },
         )

@@ -175,5 +175,5 @@ fn fit_q(
             BudgetModel::fit(p.budget_mode, params.forest(), by.state_rows(a, d), &y, grid, 2, seed)
         })
         .collect();
-    QFunctions::new(models)
+    QFunctions::new(models).with_cost_kappa(p.cost_kappa)
 }

@@ -150,7 +150,7 @@ pub(crate) fn gamble_batch() -> Batch {
 
 /// A batch over the one-hot states of 3 with 2 actions, from rows
 /// `(state, action, reward, cost, next state, done)`.
-fn three_state_batch(rows: &[(usize, usize, f64, f64, usize, bool)]) -> Batch {
+pub(crate) fn three_state_batch(rows: &[(usize, usize, f64, f64, usize, bool)]) -> Batch {
     let s = |i| one_hot(i, 3);
     let mut b = Batch::new(3, 2);
     for &(from, a, r, c, to, done) in rows {

@@ -18,8 +18,11 @@ const MAGIC: &[u8; 8] = b"BFTQMODL";
 /// floors is written as format 1, byte for byte what builds before floors
 /// wrote; one with floors as format 2, whose payload carries the variants
 /// after the plain policy, so that a build that does not know floors refuses
-/// it instead of serving its plain policy alone.
-pub const FORMAT_VERSION: u32 = 2;
+/// it instead of serving its plain policy alone. One whose Q_c is read as
+/// an upper bound (`cost_kappa` > 0 in its settings) as format 3: format
+/// 2's layout (the variants may be none), which a build that does not know
+/// the bound refuses instead of serving the mean.
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8;
 
 /// A model file that cannot be written or read.
@@ -76,7 +79,11 @@ impl Model {
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
         let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
         let mut policy = postcard::to_stdvec(&record).map_err(|e| encode(e.to_string()))?;
-        let version = if floored.is_empty() {
+        let version = if self.info.params.cost_kappa > 0.0 {
+            let floored = postcard::to_stdvec(floored).map_err(|e| encode(e.to_string()))?;
+            policy.extend_from_slice(&floored);
+            3
+        } else if floored.is_empty() {
             1
         } else {
             let floored = postcard::to_stdvec(floored).map_err(|e| encode(e.to_string()))?;
@@ -190,12 +197,16 @@ impl Model {
         let (info, policy) = payload[8..].split_at(info_len as usize);
         let info: TrainingInfo =
             serde_json::from_slice(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
+        let kappa = info.params.cost_kappa;
+        if (version == 3) != (kappa > 0.0) && kappa.is_finite() {
+            return Err(corrupt(format!("format {version} with cost_kappa {kappa}")));
+        }
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
         let (record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
         let mut floored = Vec::new();
         if version >= 2 {
             (floored, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
-            if floored.is_empty() {
+            if floored.is_empty() && version == 2 {
                 return Err(corrupt("format 2 without price floors".into()));
             }
         }
@@ -206,7 +217,7 @@ impl Model {
             path: path.clone(),
             reason,
         };
-        let policy = record.into_policy(floored).map_err(invalid)?;
+        let policy = record.into_policy(floored).map_err(invalid)?.with_cost_kappa(kappa);
         let model = Model { info, policy };
         model.validate().map_err(invalid)?;
         Ok(model)
@@ -253,6 +264,10 @@ impl Model {
             return Err("the budget grid disagrees with the training settings".into());
         }
         params.check_floors().map_err(|e| e.to_string())?;
+        let kappa = params.cost_kappa;
+        if !(kappa.is_finite() && (0.0..=100.0).contains(&kappa)) || (kappa > 0.0 && params.algo != Algorithm::Bftq) {
+            return Err(format!("cost_kappa {kappa} is not a BFTQ setting in [0, 100]"));
+        }
         let floors = p.variants().iter().skip(1).map(|v| v.floor).collect::<Vec<_>>();
         if floors != params.floors {
             return Err(format!(

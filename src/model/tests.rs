@@ -8,12 +8,18 @@ fn model() -> Model {
 }
 
 fn model_with(floors: Vec<f64>) -> Model {
+    model_of(TrainParams {
+        floors,
+        ..TrainParams::default()
+    })
+}
+
+fn model_of(params: TrainParams) -> Model {
     let batch = fig3_batch();
     let params = TrainParams {
         budget_max: 5.0,
         gamma: 1.0,
-        floors,
-        ..TrainParams::default()
+        ..params
     };
     let policy = policy_of(&batch, params.clone());
     Model {
@@ -85,6 +91,57 @@ fn inconsistent_models_are_refused() {
 }
 
 #[test]
+fn a_cost_bound_makes_a_format_3_file_that_serves_the_bound() {
+    let version = |b: &[u8]| u32::from_le_bytes([b[8], b[9], b[10], b[11]]);
+    for floors in [vec![], vec![1.0]] {
+        let m = model_of(TrainParams {
+            cost_kappa: 1.5,
+            floors: floors.clone(),
+            ..TrainParams::default()
+        });
+        assert_eq!(m.policy.cost_kappa(), 1.5);
+        let bytes = m.to_bytes().expect("encodes");
+        assert_eq!(version(&bytes), 3);
+        let back = Model::from_bytes(&bytes, "m").expect("loads");
+        assert_eq!(back, m);
+        assert_eq!(
+            (back.policy.cost_kappa(), back.policy.floors().len()),
+            (1.5, floors.len() + 1)
+        );
+        // A build that reads formats 1 and 2 only would serve the mean: a
+        // format 3 file without the bound, or the bound in format 2, is refused.
+        let mut other = bytes.clone();
+        other[8..12].copy_from_slice(&2u32.to_le_bytes());
+        let e = Model::from_bytes(&other, "m").expect_err("refused");
+        assert!(e.to_string().contains("cost_kappa"), "{e}");
+    }
+    // Without the bound, the bytes and fingerprint of a model are those
+    // written before the setting existed: the record leaves it out.
+    let plain = model();
+    assert!(
+        !serde_json::to_string(&plain.info.params)
+            .expect("json")
+            .contains("cost_kappa")
+    );
+    let mut bytes = plain.to_bytes().expect("encodes");
+    bytes[8..12].copy_from_slice(&3u32.to_le_bytes());
+    let e = Model::from_bytes(&bytes, "m").expect_err("refused");
+    assert!(matches!(e, ModelError::Corrupt { .. }), "{e}");
+    // A bound out of range is refused by training and by loading.
+    let bad = TrainParams {
+        cost_kappa: -1.0,
+        ..TrainParams::default()
+    };
+    assert!(bad.check().expect_err("refused").to_string().contains("cost_kappa"));
+    let ftq = TrainParams {
+        cost_kappa: 1.0,
+        algo: crate::params::Algorithm::Ftq,
+        ..TrainParams::default()
+    };
+    assert!(ftq.check().is_err());
+}
+
+#[test]
 fn price_floors_make_a_format_2_file_and_come_back_whole() {
     let plain = model();
     let floored = model_with(vec![1.0, 4.0]);
@@ -126,5 +183,5 @@ fn the_shipped_model_reads_and_writes_back_its_own_bytes() {
         m.to_bytes().expect("encodes") == bytes,
         "the shipped model does not write back its bytes"
     );
-    assert_eq!(m.fingerprint().expect("fp"), "dcf08f99b861bb15");
+    assert_eq!(m.fingerprint().expect("fp"), "c6ebc63e887219f8");
 }

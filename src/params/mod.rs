@@ -60,6 +60,12 @@ pub struct TrainParams {
     /// action look cheap are not the ones that value it (double Q-learning,
     /// van Hasselt 2010). The final Q-functions are fitted on all rows.
     pub cross_fit: bool,
+    /// BFTQ only: every Q_c that SOLVE reads (in the Bellman targets, the fit
+    /// of π and b, and serving) is the trees' mean plus `cost_kappa` times
+    /// their standard deviation there, an upper bound where the trees
+    /// disagree on the cost. 0: the paper's Q_c.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cost_kappa: f64,
     /// BFTQ only: price floors, each trained as a variant of the policy
     /// beside the plain one (floor 0). Past an episode's first step, the
     /// variant with floor `φ` never buys reward at less than `φ` per unit of
@@ -93,6 +99,7 @@ impl Default for TrainParams {
             tolerance: 1e-4,
             budget_mode: BudgetMode::Axis,
             cross_fit: false,
+            cost_kappa: 0.0,
             floors: Vec::new(),
             regressor: ForestParams::default(),
             seed: 0,
@@ -100,6 +107,12 @@ impl Default for TrainParams {
             action_names: None,
         }
     }
+}
+
+/// Settings at 0 are left out of a model's record (and fingerprint), so
+/// that a model trained before the setting existed keeps its bytes.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// The most price floors a model may have beside its plain policy.
@@ -145,6 +158,10 @@ impl TrainParams {
             ));
         }
         finite_in("tolerance", self.tolerance, 0.0, f64::MAX, "a finite number >= 0")?;
+        finite_in("cost_kappa", self.cost_kappa, 0.0, 100.0, "a number in [0, 100]")?;
+        if self.cost_kappa > 0.0 && self.algo != Algorithm::Bftq {
+            return Err(ParamsError::new("cost_kappa", "0 with FTQ", self.cost_kappa));
+        }
         if let Some(a) = self.actions
             && !(1..=1000).contains(&a)
         {

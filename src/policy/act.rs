@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::budgeted::Kind;
 use super::{
     BudgetModel, BudgetedPolicy, Decision, Floor, PolicyError, PolicyTargets, QFunctions, QScratch, Variant, VariantId,
-    greedy, hull_points,
+    greedy, hull_points, zero_budget_actions,
 };
 use crate::hull::{Feasibility, Hull, Mixture};
 use crate::rng::Rng;
@@ -26,10 +26,6 @@ kebab_enum_str!(Mode, Fitted => "fitted", Hull => "hull");
 /// A probability below this is treated as "not played" when recovering a
 /// budget from the π/b model's probability-weighted budget.
 const TINY: f64 = 1e-9;
-
-/// A cost estimate at most this is no cost: the trees' averages of zero
-/// costs come out within a few ulps of 0, either side.
-pub(crate) const ZERO_COST: f64 = 1e-12;
 
 impl BudgetedPolicy {
     /// Decides at `state` with `budget`, drawing the action from `rng`: an
@@ -77,7 +73,7 @@ impl BudgetedPolicy {
             // Nothing to spend: no variant can do better than spend nothing.
             _ if beta <= 0.0 => {
                 let chosen = variant.unwrap_or(VariantId::PLAIN);
-                (self.zero_budget(&variants[chosen.index()], state, mode, rng), chosen)
+                (self.zero_budget(chosen.index(), state, mode, rng), chosen)
             }
             None if variants.len() > 1 => self.first_step(variants, state, beta, rng),
             _ => {
@@ -126,50 +122,35 @@ impl BudgetedPolicy {
         d
     }
 
-    /// A zero budget: only the actions whose Q_c with a zero budget passed
-    /// on is 0 are played, and every next budget is 0, whatever π and b
-    /// say (their regression smooths the probabilities across states and
-    /// budgets, and the hull's points at other budgets may cost nothing by
-    /// their estimate and pass a budget on that the next step spends). The
-    /// fitted mode plays π's probabilities among those actions, the hull
-    /// mode the one with the most Q_r. When every action is expected to
-    /// cost something, the cheapest is played, infeasible.
-    fn zero_budget(&self, v: &Variant, state: &[f64], mode: Mode, rng: &mut Rng) -> Decision {
+    /// A zero budget ([`super::zero_budget`]): only the free actions are
+    /// played (else those whose Q_c with a zero budget is 0 here), and every
+    /// next budget is 0, whatever π and b say (their regression smooths the
+    /// probabilities across states and budgets, and the hull's points at
+    /// other budgets may cost nothing by their estimate and pass a budget on
+    /// that the next step spends). The fitted mode plays π's probabilities
+    /// among those actions, the hull mode the one with the most Q_r. When
+    /// none may be played, the cheapest is, infeasible.
+    fn zero_budget(&self, index: usize, state: &[f64], mode: Mode, rng: &mut Rng) -> Decision {
+        let v = &self.variants()[index];
         let n = self.n_actions();
         let mut pair = [0.0; 4];
         let q: Vec<(f64, f64)> = (0..n)
             .map(|a| {
                 // The grid starts at 0: its first point is the zero budget.
-                v.q.models()[a].predict_pair(state, &self.grid, 0, &mut pair);
+                v.q.predict_pair(a, state, &self.grid, 0, &mut pair);
                 (pair[0], pair[1])
             })
             .collect();
         let zeros = vec![0.0; n];
         let mut p = vec![0.0; n];
-        let safe: Vec<usize> = (0..n).filter(|&a| q[a].1 <= ZERO_COST).collect();
-        // Ties go to the lower index.
-        let first_best = |better: &dyn Fn(usize, usize) -> bool, among: &[usize]| {
-            among
-                .iter()
-                .copied()
-                .fold(None, |best: Option<usize>, a| match best {
-                    Some(b) if !better(a, b) => Some(b),
-                    _ => Some(a),
-                })
-                .unwrap_or(0)
-        };
-        if safe.is_empty() {
-            let all: Vec<usize> = (0..n).collect();
-            let cheaper = |a: usize, b: usize| q[a].1 < q[b].1 || (q[a].1 == q[b].1 && q[a].0 > q[b].0);
-            let a = first_best(&cheaper, &all);
-            p[a] = 1.0;
+        let (safe, best) = zero_budget_actions(&q, self.free.get(index).map_or(&[][..], |f| &f[..]));
+        let Some(safe) = safe else {
+            p[best] = 1.0;
             let _ = rng.categorical(&p);
-            let mut d = self.decision(a, p, zeros, 0.0, mode.as_str(), q[a]);
+            let mut d = self.decision(best, p, zeros, 0.0, mode.as_str(), q[best]);
             d.infeasible = true;
             return d;
-        }
-        let richer = |a: usize, b: usize| q[a].0 > q[b].0;
-        let best = first_best(&richer, &safe);
+        };
         if mode == Mode::Fitted {
             let width = PolicyTargets::width(n);
             let mut out = vec![0.0; 2 * width];
@@ -323,7 +304,7 @@ impl BudgetedPolicy {
             // (Q_r, Q_c) of `a` at its next budget, linear between the two
             // grid budgets around it.
             let (j, w) = self.bracket(next[a]);
-            q.models()[a].predict_pair(state, &self.grid, j, &mut pair);
+            q.predict_pair(a, state, &self.grid, j, &mut pair);
             reward += p[a] * ((1.0 - w) * pair[0] + w * pair[2]);
             cost += p[a] * ((1.0 - w) * pair[1] + w * pair[3]);
             cheapest = cheapest.min(pair[1]).min(pair[3]);

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::params::BudgetMode;
-use crate::regressor::{Forest, Regressor, Rows, ValidForestParams};
+use crate::regressor::{Forest, Rows, ValidForestParams};
 
 /// `m` outputs for every state and every budget of a `k`-point grid.
 ///
@@ -55,11 +55,25 @@ impl BudgetModel {
     /// `out` (`n x k x m`). `scratch` holds the augmented rows of the feature
     /// mode between calls, so repeated calls do not allocate.
     pub fn predict_grid(&self, states: &[f64], grid: &[f64], out: &mut [f64], scratch: &mut Vec<f64>) {
+        self.predict_grid_bound(states, grid, out, scratch, 0.0);
+    }
+
+    /// [`BudgetModel::predict_grid`] with `kappa` times the trees' spread
+    /// added to every odd output ([`Forest::predict_bound_into`]): the
+    /// costs of a Q-function's `[q_r, q_c]` pairs.
+    pub fn predict_grid_bound(
+        &self,
+        states: &[f64],
+        grid: &[f64],
+        out: &mut [f64],
+        scratch: &mut Vec<f64>,
+        kappa: f64,
+    ) {
         match self.mode {
-            BudgetMode::Axis => self.forest.predict_into(states, out),
+            BudgetMode::Axis => self.forest.predict_bound_into(states, out, kappa),
             BudgetMode::Feature => {
                 augment_into(states, self.state_dim, grid, scratch);
-                self.forest.predict_into(scratch, out);
+                self.forest.predict_bound_into(scratch, out, kappa);
             }
         }
     }
@@ -71,18 +85,39 @@ impl BudgetModel {
     /// # Panics
     /// If `j + 1` is not a grid index or `out` is not `2 * m` long.
     pub fn predict_pair(&self, state: &[f64], grid: &[f64], j: usize, out: &mut [f64]) {
+        self.predict_pair_bound(state, grid, j, out, 0.0);
+    }
+
+    /// [`BudgetModel::predict_pair`] with `kappa` times the trees' spread
+    /// added to every odd output, as [`BudgetModel::predict_grid_bound`].
+    ///
+    /// # Panics
+    /// As [`BudgetModel::predict_pair`], and with `kappa > 0` if `m` is odd.
+    pub fn predict_pair_bound(&self, state: &[f64], grid: &[f64], j: usize, out: &mut [f64], kappa: f64) {
         assert!(j + 1 < self.k && out.len() == 2 * self.m, "grid pair out of range");
         match self.mode {
-            BudgetMode::Axis => self.forest.predict_row_range(state, j * self.m, out),
+            BudgetMode::Axis => self.forest.predict_row_range_bound(state, j * self.m, out, kappa),
             BudgetMode::Feature => {
                 let mut x = Vec::with_capacity(2 * (self.state_dim + 1));
                 for &b in &grid[j..j + 2] {
                     x.extend_from_slice(state);
                     x.push(b);
                 }
-                self.forest.predict_into(&x, out);
+                self.forest.predict_bound_into(&x, out, kappa);
             }
         }
+    }
+
+    /// The largest magnitude output `j` (of the `m`) takes with a zero
+    /// budget at any state: exact in the axis mode (the zero budget's
+    /// outputs are leaf values of their own), an upper bound in the feature
+    /// mode (a leaf may hold the zero budget with others).
+    ///
+    /// # Panics
+    /// If `j >= m`.
+    pub fn zero_budget_bound(&self, j: usize) -> f64 {
+        assert!(j < self.m, "output out of range");
+        self.forest.output_bound(j)
     }
 
     /// Grid size.

@@ -23,6 +23,9 @@ pub struct BudgetedPolicy {
     /// The Q-functions' budget grid ([`super::FTQ_GRID`] for FTQ).
     pub(super) grid: Vec<f64>,
     pub(super) kind: Kind,
+    /// BFTQ: each variant's free actions ([`super::zero_budget`]), read
+    /// off its Q_c once when the policy is assembled.
+    pub(super) free: Vec<Vec<bool>>,
 }
 
 impl BudgetedPolicy {
@@ -36,6 +39,7 @@ impl BudgetedPolicy {
             action_names,
             grid: super::FTQ_GRID.to_vec(),
             kind: Kind::Ftq { lambda, q },
+            free: Vec::new(),
         };
         p.check_parts()?;
         Ok(p)
@@ -67,13 +71,16 @@ impl BudgetedPolicy {
         if !floors_ok {
             return Err("the price floors are not finite and increasing".into());
         }
-        let p = BudgetedPolicy {
+        let mut p = BudgetedPolicy {
             state_dim,
             action_names,
             grid,
             kind: Kind::Bftq { variants },
+            free: Vec::new(),
         };
         p.check_parts()?;
+        // After the shapes are checked: a loaded model's may be wrong.
+        p.free = p.variants().iter().map(|v| v.q.free_actions()).collect();
         Ok(p)
     }
 
@@ -165,6 +172,29 @@ impl BudgetedPolicy {
             Kind::Ftq { q, .. } => q,
             Kind::Bftq { variants } => &variants[0].q,
         }
+    }
+
+    /// The same policy with every variant's Q_c read as an upper bound
+    /// ([`QFunctions::with_cost_kappa`]); FTQ is left as it is.
+    pub fn with_cost_kappa(mut self, kappa: f64) -> Self {
+        if let Kind::Bftq { variants } = &mut self.kind {
+            for v in variants.iter_mut() {
+                v.q = std::mem::replace(&mut v.q, QFunctions::new(Vec::new())).with_cost_kappa(kappa);
+            }
+        }
+        self
+    }
+
+    /// The κ its Q_c are read with ([`QFunctions::with_cost_kappa`]).
+    pub fn cost_kappa(&self) -> f64 {
+        self.q().cost_kappa()
+    }
+
+    /// Per action, whether a zero budget may play it whatever the state:
+    /// its cost with a zero budget is 0 in every leaf of the plain policy's
+    /// Q_c ([`super::zero_budget`]). FTQ: none.
+    pub fn free_actions(&self) -> &[bool] {
+        self.free.first().map_or(&[][..], |f| &f[..])
     }
 
     /// The budget grid.

@@ -20,6 +20,7 @@ mod decision;
 mod q;
 mod stepper;
 mod variant;
+mod zero_budget;
 
 pub use act::Mode;
 pub use budget_model::BudgetModel;
@@ -28,6 +29,9 @@ pub use decision::{Decision, Floor, VariantId};
 pub use q::{QFunctions, QScratch, hull_points};
 pub use stepper::Stepper;
 pub use variant::{FTQ_GRID, PolicyTargets, Variant, greedy};
+#[cfg(test)]
+pub(crate) use zero_budget::ZERO_COST;
+pub(crate) use zero_budget::zero_budget_actions;
 
 use thiserror::Error;
 

@@ -11,6 +11,12 @@ use crate::hull::Point;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QFunctions {
     per_action: Vec<BudgetModel>,
+    /// Every Q_c read is the trees' mean plus this many times their spread
+    /// ([`QFunctions::with_cost_kappa`]). Not in the policy's record: the
+    /// training settings carry it (`cost_kappa`), and a model file with it
+    /// set has a format of its own.
+    #[serde(skip)]
+    cost_kappa: f64,
 }
 
 /// Reusable buffers for [`QFunctions::predict`].
@@ -23,7 +29,25 @@ pub struct QScratch {
 impl QFunctions {
     /// Wraps one fitted model per action (each with 2 outputs per budget).
     pub fn new(per_action: Vec<BudgetModel>) -> Self {
-        QFunctions { per_action }
+        QFunctions {
+            per_action,
+            cost_kappa: 0.0,
+        }
+    }
+
+    /// The same Q-functions read with Q_c as an upper bound: the trees'
+    /// mean plus `kappa` times their standard deviation at the state and
+    /// budget (0: the mean, the paper's Q_c). SOLVE, the zero-budget rule
+    /// and the decisions' `expected_cost` all read this bound, so that where
+    /// the trees disagree on the cost, an action is taken for costlier.
+    pub fn with_cost_kappa(mut self, kappa: f64) -> Self {
+        self.cost_kappa = kappa;
+        self
+    }
+
+    /// The κ of [`QFunctions::with_cost_kappa`].
+    pub fn cost_kappa(&self) -> f64 {
+        self.cost_kappa
     }
 
     /// Number of actions.
@@ -44,18 +68,19 @@ impl QFunctions {
     /// Predicts every action at every grid budget for each row of `states`
     /// into `out`, resized to `n * n_actions * k * 2`.
     pub fn predict(&self, states: &[f64], state_dim: usize, grid: &[f64], out: &mut Vec<f64>, s: &mut QScratch) {
+        let kappa = self.cost_kappa;
         let (n, k, a_n) = (states.len() / state_dim, grid.len(), self.per_action.len());
         out.resize(n * a_n * k * 2, 0.0);
         if n == 1 {
             // One state (serving): each action's block is contiguous.
             for (model, dst) in self.per_action.iter().zip(out.chunks_exact_mut(k * 2)) {
-                model.predict_grid(states, grid, dst, &mut s.aug);
+                model.predict_grid_bound(states, grid, dst, &mut s.aug, kappa);
             }
             return;
         }
         s.one.resize(n * k * 2, 0.0);
         for (a, model) in self.per_action.iter().enumerate() {
-            model.predict_grid(states, grid, &mut s.one, &mut s.aug);
+            model.predict_grid_bound(states, grid, &mut s.one, &mut s.aug, kappa);
             for i in 0..n {
                 let dst = (i * a_n + a) * k * 2;
                 out[dst..dst + k * 2].copy_from_slice(&s.one[i * k * 2..(i + 1) * k * 2]);
@@ -75,7 +100,14 @@ impl QFunctions {
         s: &mut QScratch,
     ) {
         out.resize(states.len() / state_dim * grid.len() * 2, 0.0);
-        self.per_action[action].predict_grid(states, grid, out, &mut s.aug);
+        self.per_action[action].predict_grid_bound(states, grid, out, &mut s.aug, self.cost_kappa);
+    }
+
+    /// One action's (q_r, q_c) at grid budgets `j` and `j + 1` for one state
+    /// into `out` (4 values): [`BudgetModel::predict_pair`], with Q_c read as
+    /// [`QFunctions::predict`] reads it.
+    pub fn predict_pair(&self, action: usize, state: &[f64], grid: &[f64], j: usize, out: &mut [f64]) {
+        self.per_action[action].predict_pair_bound(state, grid, j, out, self.cost_kappa);
     }
 
     /// Checks models read from a file.

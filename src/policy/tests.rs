@@ -1,6 +1,6 @@
-use super::act::ZERO_COST;
+use super::ZERO_COST;
 use super::*;
-use crate::fitted_q::tests::{fig1_batch, fig3_batch, one_hot, policy_of};
+use crate::fitted_q::tests::{fig1_batch, fig3_batch, one_hot, policy_of, three_state_batch};
 use crate::params::TrainParams;
 use crate::regressor::{ForestParams, RegressorKind};
 use crate::rng::Rng;
@@ -102,6 +102,58 @@ fn zero_budget_costs(p: &BudgetedPolicy, state: &[f64]) -> Vec<f64> {
 }
 
 #[test]
+fn a_zero_budget_plays_only_actions_that_never_cost_anything() {
+    // a0 earns 1 and ends at s0 and s1; it cost nothing at s0 but 1 at s1,
+    // so its Q_c at s0 is an average of zero costs, not a promise. a1 ends
+    // with nothing anywhere: the only free action. s2 leads to s0 with
+    // either action.
+    let rows = |a0_at_s1: f64| {
+        three_state_batch(&[
+            (0, 0, 1.0, 0.0, 0, true),
+            (0, 1, 0.0, 0.0, 0, true),
+            (1, 0, 1.0, a0_at_s1, 0, true),
+            (1, 1, 0.0, 0.0, 0, true),
+            (2, 0, 0.0, 0.0, 0, false),
+            (2, 1, 0.0, 0.0, 0, true),
+        ])
+    };
+    let p = policy_of(&rows(1.0), exact(1.0));
+    assert_eq!(p.free_actions(), [false, true]);
+    assert_eq!(zero_budget_costs(&p, &one_hot(0, 3))[0], 0.0);
+    for mode in [Mode::Fitted, Mode::Hull] {
+        let d = p.act(&one_hot(0, 3), 0.0, mode, &mut Rng::new(0)).expect("acts");
+        assert_eq!((d.action, &d.probabilities[..]), (1, &[0.0, 1.0][..]), "{mode:?}");
+        assert_eq!((d.expected_cost, d.infeasible), (0.0, false), "{mode:?}");
+    }
+    // Training values a zero budget as it is played: from s2 with nothing
+    // to spend, a0 leads to s0, where only a1 plays (reward 0, not a0's 1).
+    let k = p.grid().len();
+    let mut block = Vec::new();
+    p.q()
+        .predict(&one_hot(2, 3), 3, p.grid(), &mut block, &mut QScratch::default());
+    assert_eq!((block[0], block[1]), (0.0, 0.0));
+    // With a budget a0 is worth its risk: 1 for 0 at s0, read at β = 0.05.
+    assert_eq!((block[2], block[3]), (1.0, 0.0));
+    assert_eq!(block.len(), 2 * k * 2);
+    // When a0 never costs anything, both actions are free and the richer
+    // plays, from s0 and, through it, from s2.
+    let p = policy_of(&rows(0.0), exact(1.0));
+    assert_eq!(p.free_actions(), [true, true]);
+    for mode in [Mode::Fitted, Mode::Hull] {
+        let d = p.act(&one_hot(0, 3), 0.0, mode, &mut Rng::new(0)).expect("acts");
+        assert_eq!(
+            (d.action, d.expected_reward, d.expected_cost),
+            (0, 1.0, 0.0),
+            "{mode:?}"
+        );
+    }
+    let mut block = Vec::new();
+    p.q()
+        .predict(&one_hot(2, 3), 3, p.grid(), &mut block, &mut QScratch::default());
+    assert_eq!((block[0], block[1]), (1.0, 0.0));
+}
+
+#[test]
 fn a_zero_budget_plays_only_what_is_expected_to_cost_nothing() {
     // Fig. 3: at s2, a1 ends with (0, 0) and a0 with (9, 2): a zero budget
     // plays a1 alone and passes 0 on. At s0 both actions cost something
@@ -129,11 +181,13 @@ fn a_zero_budget_plays_only_what_is_expected_to_cost_nothing() {
     }
     // The default model, whose π is a regression over states and budgets:
     // on a grid of states over its world, a zero budget puts probability
-    // only on actions with Q_c(s, a, 0) = 0 whenever there is one, and
-    // passes 0 on.
+    // only on its free action (dont_move, the only one that never cost
+    // anything in its batch), even where a move's Q_c with a zero budget is
+    // 0, and passes 0 on.
     let bytes = include_bytes!("../../models/paper-5x5.bftq");
     let model = crate::model::Model::from_bytes(bytes, "the default model").expect("loads");
     let p = &model.policy;
+    assert_eq!(p.free_actions(), [false, false, true]);
     let mut rng = Rng::new(1);
     let (mut safe_states, mut mixed_before) = (0, 0);
     for i in 0..=20 {
@@ -143,26 +197,13 @@ fn a_zero_budget_plays_only_what_is_expected_to_cost_nothing() {
             for mode in [Mode::Fitted, Mode::Hull] {
                 let d = p.act(&state, 0.0, mode, &mut rng).expect("acts");
                 assert!(d.next_budgets.iter().all(|b| *b == 0.0), "{state:?} {d:?}");
-                if costs.iter().any(|c| *c <= ZERO_COST) {
-                    for (a, prob) in d.probabilities.iter().enumerate() {
-                        assert!(
-                            *prob == 0.0 || costs[a] <= ZERO_COST,
-                            "{state:?} {mode:?}: {a} costs {}",
-                            costs[a]
-                        );
-                    }
-                    assert!(
-                        d.expected_cost <= ZERO_COST && !d.infeasible,
-                        "{state:?} {mode:?}: {d:?}"
-                    );
-                    safe_states += 1;
-                } else {
-                    assert!(d.infeasible, "{state:?} {mode:?}");
-                    let cheapest = costs.iter().copied().fold(f64::INFINITY, f64::min);
-                    assert_eq!(costs[d.action], cheapest, "{state:?} {mode:?}");
-                }
+                assert_eq!(d.probabilities, [0.0, 0.0, 1.0], "{state:?} {mode:?}");
+                assert!(d.expected_cost == 0.0 && !d.infeasible, "{state:?} {mode:?}: {d:?}");
             }
-            // What π alone says at β = 0: the case this rule is for.
+            // Where a move is expected to cost nothing with a zero budget:
+            // the case the free actions are for.
+            safe_states += usize::from(costs[..2].iter().any(|c| *c <= ZERO_COST));
+            // What π alone says near β = 0: the case the rule is for.
             let pi = p.act(&state, 1e-12, Mode::Fitted, &mut Rng::new(0)).expect("acts");
             mixed_before += usize::from(
                 pi.probabilities
@@ -172,7 +213,7 @@ fn a_zero_budget_plays_only_what_is_expected_to_cost_nothing() {
             );
         }
     }
-    assert!(safe_states > 400, "{safe_states}");
+    assert!(safe_states > 100, "{safe_states}");
     assert!(
         mixed_before > 0,
         "π never plays a costly action near β = 0 here: the test shows nothing"

@@ -91,6 +91,19 @@ impl Forest {
         &self.trees
     }
 
+    /// The largest magnitude output `j` takes in any leaf of any tree: no
+    /// prediction of that output, at any input, is further from 0.
+    ///
+    /// # Panics
+    /// If `j` is not an output.
+    pub fn output_bound(&self, j: usize) -> f64 {
+        assert!(j < self.n_outputs, "output out of range");
+        self.trees
+            .iter()
+            .flat_map(|t| t.leaf_values().chunks_exact(self.n_outputs).map(|leaf| leaf[j].abs()))
+            .fold(0.0f32, f32::max) as f64
+    }
+
     /// Predicts one row into `out` (`n_outputs` long).
     pub fn predict_row(&self, x: &[f64], out: &mut [f64]) {
         out.iter_mut().for_each(|o| *o = 0.0);
@@ -107,8 +120,22 @@ impl Forest {
     /// # Panics
     /// If the range runs past the outputs.
     pub fn predict_row_range(&self, x: &[f64], offset: usize, out: &mut [f64]) {
+        self.predict_row_range_bound(x, offset, out, 0.0);
+    }
+
+    /// [`Forest::predict_row_range`], with `kappa` times the trees' spread
+    /// added to every odd output ([`Forest::predict_bound_into`]).
+    ///
+    /// # Panics
+    /// If the range runs past the outputs or starts at an odd output.
+    pub fn predict_row_range_bound(&self, x: &[f64], offset: usize, out: &mut [f64], kappa: f64) {
         assert!(offset + out.len() <= self.n_outputs, "outputs out of range");
+        assert!(
+            offset.is_multiple_of(2) || kappa == 0.0,
+            "a bound's range starts at an even output"
+        );
         out.iter_mut().for_each(|o| *o = 0.0);
+        let mut squares = vec![0.0; if kappa > 0.0 { out.len() } else { 0 }];
         // The trees are walked together, a level at a time, so that the
         // memory reads of different trees overlap instead of waiting on each
         // other (one row alone is latency-bound); the leaves are then added
@@ -145,23 +172,73 @@ impl Forest {
             for (t, &leaf) in trees.iter().zip(&at[..n]) {
                 let v = t.values_at(leaf + offset, out.len());
                 out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+                squares
+                    .iter_mut()
+                    .zip(v)
+                    .skip(1)
+                    .step_by(2)
+                    .for_each(|(q, v)| *q += (*v as f64).powi(2));
             }
         }
-        let inv = 1.0 / self.trees.len() as f64;
-        out.iter_mut().for_each(|o| *o *= inv);
+        self.finish(out, &squares, kappa);
     }
 
-    fn predict_chunk(&self, x: &[f64], out: &mut [f64]) {
+    /// Turns sums over the trees into means, and with `kappa > 0` adds
+    /// `kappa` times the trees' standard deviation (from the sums of
+    /// squares of the odd outputs, `squares[o]` for output `o`) to every odd
+    /// output.
+    fn finish(&self, out: &mut [f64], squares: &[f64], kappa: f64) {
+        let inv = 1.0 / self.trees.len() as f64;
+        out.iter_mut().for_each(|o| *o *= inv);
+        if kappa > 0.0 {
+            for (o, q) in out.iter_mut().zip(squares).skip(1).step_by(2) {
+                *o += kappa * (q * inv - *o * *o).max(0.0).sqrt();
+            }
+        }
+    }
+
+    fn predict_chunk(&self, x: &[f64], out: &mut [f64], kappa: f64) {
         let (d, m) = (self.n_features, self.n_outputs);
         out.iter_mut().for_each(|o| *o = 0.0);
+        let mut squares = vec![0.0; if kappa > 0.0 { out.len() } else { 0 }];
         // Tree-major: one tree's nodes stay in cache across the chunk's rows.
         for t in &self.trees {
             for (xr, or) in x.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
                 t.add_into(xr, or);
             }
+            if kappa > 0.0 {
+                for (xr, qr) in x.chunks_exact(d).zip(squares.chunks_exact_mut(m)) {
+                    t.add_squares_into(xr, qr);
+                }
+            }
         }
-        let inv = 1.0 / self.trees.len() as f64;
-        out.iter_mut().for_each(|o| *o *= inv);
+        for (or, qr) in out
+            .chunks_exact_mut(m)
+            .zip(squares.chunks_exact(m).chain(std::iter::repeat(&[][..])))
+        {
+            self.finish(or, qr, kappa);
+        }
+    }
+
+    /// Predicts every row of `x` into `out`, as [`Regressor::predict_into`],
+    /// and adds `kappa` times the spread of the trees' predictions (their
+    /// standard deviation) to every odd output: with outputs in
+    /// `[q_r, q_c]` pairs, an upper bound of each cost that is as far above
+    /// the mean as the trees disagree there. `kappa = 0` is the mean.
+    pub fn predict_bound_into(&self, x: &[f64], out: &mut [f64], kappa: f64) {
+        let (d, m) = (self.n_features, self.n_outputs);
+        debug_assert_eq!(x.len() / d * m, out.len());
+        if x.len() == d {
+            self.predict_row_range_bound(x, 0, out, kappa);
+            return;
+        }
+        if x.len() / d <= PREDICT_CHUNK {
+            self.predict_chunk(x, out, kappa);
+            return;
+        }
+        x.par_chunks(PREDICT_CHUNK * d)
+            .zip(out.par_chunks_mut(PREDICT_CHUNK * m))
+            .for_each(|(xc, oc)| self.predict_chunk(xc, oc, kappa));
     }
 
     /// Checks a forest read from a file against the widths it must have.
@@ -189,18 +266,6 @@ impl Regressor for Forest {
     }
 
     fn predict_into(&self, x: &[f64], out: &mut [f64]) {
-        let (d, m) = (self.n_features, self.n_outputs);
-        debug_assert_eq!(x.len() / d * m, out.len());
-        if x.len() == d {
-            self.predict_row_range(x, 0, out);
-            return;
-        }
-        if x.len() / d <= PREDICT_CHUNK {
-            self.predict_chunk(x, out);
-            return;
-        }
-        x.par_chunks(PREDICT_CHUNK * d)
-            .zip(out.par_chunks_mut(PREDICT_CHUNK * m))
-            .for_each(|(xc, oc)| self.predict_chunk(xc, oc));
+        self.predict_bound_into(x, out, 0.0);
     }
 }

@@ -164,3 +164,62 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         assert_eq!(part, batch[i * m + 3..i * m + 5].to_vec(), "row {i}, outputs 3..5");
     }
 }
+
+#[test]
+fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
+    // Two outputs per row (a reward, a cost), 1-D input, stumps of
+    // extra-trees: thresholds drawn at random, so the trees disagree
+    // between the rows.
+    let x: Vec<f64> = (0..12).map(f64::from).collect();
+    let y: Vec<f64> = (0..12)
+        .flat_map(|i| [f64::from(i), if i % 3 == 0 { 1.0 } else { 0.0 }])
+        .collect();
+    let f = ForestParams {
+        kind: RegressorKind::ExtraTrees,
+        trees: 8,
+        min_leaf: 2,
+        max_depth: 2,
+        candidates: 1,
+    }
+    .check()
+    .expect("valid")
+    .fit(Rows::new(&x, 1), Rows::new(&y, 2), 3);
+    let queries = [0.5, 3.0, 5.5, 7.2, 10.9];
+    let mut spread_seen = false;
+    for kappa in [0.0, 0.5, 2.0] {
+        let mut bound = vec![0.0; queries.len() * 2];
+        f.predict_bound_into(&queries, &mut bound, kappa);
+        for (q, b) in queries.iter().zip(bound.chunks_exact(2)) {
+            // Each tree's own prediction, by hand.
+            let per_tree: Vec<[f64; 2]> = f
+                .trees()
+                .iter()
+                .map(|t| {
+                    let mut o = [0.0; 2];
+                    t.add_into(&[*q], &mut o);
+                    o
+                })
+                .collect();
+            let n = per_tree.len() as f64;
+            let mean = |j: usize| per_tree.iter().map(|o| o[j]).sum::<f64>() / n;
+            let (r, c) = (mean(0), mean(1));
+            let sd = (per_tree.iter().map(|o| (o[1] - c).powi(2)).sum::<f64>() / n).sqrt();
+            spread_seen |= sd > 0.05;
+            assert!((b[0] - r).abs() < 1e-12, "the reward is the mean at {q}");
+            assert!(
+                (b[1] - (c + kappa * sd)).abs() < 1e-9,
+                "cost at {q}, κ {kappa}: {} against {}",
+                b[1],
+                c + kappa * sd
+            );
+            // One row alone (the serving path) reads the same.
+            let mut one = [0.0; 2];
+            f.predict_row_range_bound(&[*q], 0, &mut one, kappa);
+            assert!((one[1] - b[1]).abs() < 1e-12 && one[0] == b[0]);
+        }
+        if kappa == 0.0 {
+            assert_eq!(bound, predict(&f, &queries), "κ = 0 is the mean, bit for bit");
+        }
+    }
+    assert!(spread_seen, "the trees agree everywhere: the test shows nothing");
+}

@@ -153,6 +153,18 @@ impl Tree {
         out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
     }
 
+    /// Adds the squares of this tree's odd outputs for row `x` to the odd
+    /// places of `out` (`out.len() == n_outputs`; the even places are left).
+    #[inline]
+    pub(crate) fn add_squares_into(&self, x: &[f64], out: &mut [f64]) {
+        let v = self.values_at(self.leaf_of(x), out.len());
+        out.iter_mut()
+            .zip(v)
+            .skip(1)
+            .step_by(2)
+            .for_each(|(o, v)| *o += (*v as f64).powi(2));
+    }
+
     /// Where the outputs of the leaf holding row `x` start in `values`.
     #[inline]
     fn leaf_of(&self, x: &[f64]) -> usize {
@@ -184,6 +196,11 @@ impl Tree {
     #[inline]
     pub(crate) fn values_at(&self, offset: usize, len: usize) -> &[f32] {
         &self.values[offset..offset + len]
+    }
+
+    /// Every leaf's outputs, leaf after leaf (`n_outputs` values each).
+    pub(crate) fn leaf_values(&self) -> &[f32] {
+        &self.values
     }
 
     /// Number of nodes.
