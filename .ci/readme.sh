@@ -101,6 +101,15 @@ ls "$work/results/fig6" "$work/results/fig8" "$work/results-floors/fig6"
 echo "--- the quality suite, small (docs/quality.md has the full run's command)"
 bftq experiment suite --worlds 2 --transitions 3000 --episodes 300 --optimum-spacing 0.5 \
   --budgets 0,0.1,0.3 --seed 2 --out "$work/results" > /dev/null
+bftq experiment suite --worlds 2 --transitions 3000 --episodes 300 --optimum-spacing 0.5 \
+  --budgets 0.1 --seed 2 --methods bftq-hull --cost-kappa 0.25 --out "$work/results-kappa" > /dev/null
+python3 - "$work/results-kappa/suite/points.json" <<'PY'
+import json, sys
+rows = json.load(open(sys.argv[1]))["rows"]
+assert [r["method"] for r in rows] == ["bftq-hull"], rows
+assert json.load(open(sys.argv[1]))["config"]["train"]["cost_kappa"] == 0.25
+print("suite --methods bftq-hull --cost-kappa 0.25: one method, the bound in its settings")
+PY
 python3 - "$work/results/suite/points.json" <<'PY'
 import json, sys
 report = json.load(open(sys.argv[1]))
@@ -118,7 +127,10 @@ for r in rows:
     assert abs(r["overspend_mean"] - (sum(costs) / 2 - r["budget"])) < 1e-9, r
     assert abs(r["overspend_worst"] - (max(costs) - r["budget"])) < 1e-9, r
     assert abs(r["gap_at_budget"] - gap) < 1e-9, r
-print("suite: %d rows, consistent with their worlds" % len(rows))
+    # A zero budget spends nothing: BFTQ plays only its free action there.
+    if r["method"].startswith("bftq") and r["budget"] == 0:
+        assert costs == [0.0, 0.0], r
+print("suite: %d rows, consistent with their worlds; BFTQ spends nothing at β = 0" % len(rows))
 PY
 
 echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (docs/quality.md)"

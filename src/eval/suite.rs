@@ -414,6 +414,17 @@ mod tests {
     }
 
     #[test]
+    fn methods_are_picked_by_name_in_table_order_and_unknown_ones_refused() {
+        let mut cfg = SuiteConfig::default();
+        assert_eq!(selected(&cfg), SUITE_METHODS.to_vec());
+        cfg.methods = vec!["ftq".into(), "bftq-hull".into()];
+        assert_eq!(selected(&cfg), ["bftq-hull", "ftq"]);
+        cfg.methods = vec!["bftq-hul".into()];
+        let e = suite(&cfg, &mut |_, _| {}).expect_err("refused").to_string();
+        assert!(e.contains("methods") && e.contains("bftq-hul"), "{e}");
+    }
+
+    #[test]
     fn the_optimum_is_read_at_the_cost_spent_between_its_points() {
         let f = [(0.0, 0.0), (0.1, 0.5), (0.3, 0.9)];
         assert_eq!(reward_at_cost(&f, 0.05), 0.25);
