@@ -55,28 +55,18 @@ fn train_variant(
     let (gamma, gamma_c) = (p.gamma, p.gamma_c);
     let block = n_actions * grid.len() * 2;
     let free = free_actions(batch, by_action);
+    let solve = Solve {
+        grid,
+        floor,
+        free: &free,
+    };
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
-        let solve = Solve {
-            grid,
-            floor,
-            free: &free,
-        };
         bellman_targets(live, select, value, block, &solve, gamma, gamma_c, targets);
     };
     let (q, mut report) = iterate(batch, n_actions, by_action, grid, params, obs, &bootstrap);
     obs.stage("fitting π and b");
     let t = Instant::now();
-    let pi_b = fit_policy(
-        batch,
-        n_actions,
-        &q,
-        params,
-        &Solve {
-            grid,
-            floor,
-            free: &free,
-        },
-    );
+    let pi_b = fit_policy(batch, n_actions, &q, params, &solve);
     report.policy_fit_s = t.elapsed().as_secs_f64();
     report.total_s = started.elapsed().as_secs_f64();
     (q, pi_b, report)
@@ -105,10 +95,10 @@ struct Solve<'a> {
 }
 
 impl Solve<'_> {
-    /// Calls `end(action, grid index, probability)` for every end of the
-    /// mixture at each grid budget, grid budget `j` after `j - 1`, with `j`
-    /// first passed to `at`. `block` is the state's predictions
-    /// (`[action][grid budget][q_r, q_c]`).
+    /// Calls `end(j, action, at, probability)` for every end of the mixture
+    /// played at grid budget `j` (in grid order), where `at` is the grid
+    /// index of the budget that end passes on. `block` is the state's
+    /// predictions (`[action][grid budget][q_r, q_c]`).
     fn each(
         &self,
         block: &[f64],
