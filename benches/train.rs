@@ -4,8 +4,15 @@
 //! hull+SOLVE, and peak memory; beside it, smartcore's single-output
 //! `ExtraTreesRegressor` fitting the same rows, one model per output.
 //!
-//! Each mode runs in a child process of its own so that its peak resident
-//! memory (VmHWM) is its own. Figures are medians of `BFTQ_BENCH_RUNS` runs
+//! Then the scale table: for each size in `BFTQ_BENCH_TRANSITIONS`
+//! (comma-separated, default `15000,100000`), a batch of the built-in world
+//! written as CSV and `bftq train`'s path with its defaults (read the CSV,
+//! train, save), then a fresh process that loads the file and decides once,
+//! as a replica does: train time, peak memory, file size, load time and the
+//! serving process's memory.
+//!
+//! Each run is a child process of its own so that its peak resident memory
+//! (VmHWM) is its own. Figures are medians of `BFTQ_BENCH_RUNS` runs
 //! (default 3): the machine is shared and noisy.
 #![allow(clippy::unwrap_used, reason = "a benchmark aborts on any error")]
 
@@ -41,10 +48,15 @@ fn params(mode: BudgetMode) -> TrainParams {
 }
 
 fn peak_rss_mib() -> f64 {
+    status_mib("VmHWM:")
+}
+
+/// A memory line of `/proc/self/status` in MiB.
+fn status_mib(key: &str) -> f64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     status
         .lines()
-        .find(|l| l.starts_with("VmHWM:"))
+        .find(|l| l.starts_with(key))
         .and_then(|l| l.split_whitespace().nth(1))
         .and_then(|kb| kb.parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
@@ -153,9 +165,104 @@ fn compare_with_smartcore(runs: usize) {
     println!("| ratio | {:.1}x |", b / a);
 }
 
+/// Child: `bftq train`'s path on the CSV at `data` with the defaults, the
+/// model saved to `out`; prints seconds (total, regression, prediction,
+/// hull+SOLVE, π/b fit) and the peak resident MiB.
+fn train_child(data: &str, out: &str) {
+    let batch = bftq::dataset::read_csv(std::path::Path::new(data), None).unwrap();
+    let t = Instant::now();
+    let model = Model::train(&batch, TrainParams::default(), &mut ()).unwrap();
+    let total = t.elapsed().as_secs_f64();
+    model.save(std::path::Path::new(out)).unwrap();
+    let (r, p, s) = model.info.report.split();
+    let pib = model.info.report.policy_fit_s;
+    println!("{total} {r} {p} {s} {pib} {}", peak_rss_mib());
+}
+
+/// Child: loads the model at `path` and decides once, as a replica starts;
+/// prints the load's seconds, the peak resident MiB (the load's) and the
+/// resident MiB after the decision (what a serving replica holds).
+fn serve_child(path: &str) {
+    let t = Instant::now();
+    let model = Model::load(std::path::Path::new(path)).unwrap();
+    let load = t.elapsed().as_secs_f64();
+    let mut rng = bftq::rng::Rng::stream(0, 0);
+    let d = model
+        .policy
+        .act(&[0.0, 0.0], 0.1, bftq::policy::Mode::Fitted, &mut rng)
+        .unwrap();
+    std::hint::black_box(d);
+    println!("{load} {} {}", peak_rss_mib(), status_mib("VmRSS:"));
+}
+
+/// Runs this benchmark's executable with `args`; its stdout's numbers.
+fn numbers(args: &[&str]) -> Vec<f64> {
+    let exe = std::env::current_exe().unwrap();
+    let out = Command::new(exe).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect()
+}
+
+/// The scale table: one row per batch size.
+fn scale(runs: usize) {
+    let sizes: Vec<usize> = std::env::var("BFTQ_BENCH_TRANSITIONS")
+        .unwrap_or_else(|_| "15000,100000".into())
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    println!(
+        "\n`bftq train` with its defaults (10 trees, min leaf 5, 21 budgets, 15 iterations) on batches of the built-in world, then a process that loads the model and decides once; median of {runs} runs:\n"
+    );
+    println!(
+        "| transitions | train | regression | prediction | hull+SOLVE | π/b fit | peak RSS | model file | load | load peak RSS | serving RSS |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let dir = tempfile::tempdir().unwrap();
+    for n in sizes {
+        let data = dir.path().join(format!("batch-{n}.csv"));
+        let out = dir.path().join(format!("model-{n}.bftq"));
+        bftq::dataset::write_csv(&data, &generate(&World::paper_5x5(), n, 1)).unwrap();
+        let (data, out) = (data.to_str().unwrap(), out.to_str().unwrap());
+        let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 9];
+        for _ in 0..runs {
+            let t = numbers(&["--train", data, out]);
+            let s = numbers(&["--serve", out]);
+            for (c, v) in cols.iter_mut().zip(t.into_iter().chain(s)) {
+                c.push(v);
+            }
+        }
+        let m: Vec<f64> = cols.into_iter().map(common::median).collect();
+        let size = std::fs::metadata(out).unwrap().len() as f64 / (1 << 20) as f64;
+        println!(
+            "| {n} | {:.1} s | {:.1} s | {:.1} s | {:.1} s | {:.1} s | {:.0} MiB | {size:.1} MiB | {:.3} s | {:.0} MiB | {:.0} MiB |",
+            m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let runs = common::runs(3);
+    if let Some(i) = args.iter().position(|a| a == "--train") {
+        train_child(&args[i + 1], &args[i + 2]);
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--serve") {
+        serve_child(&args[i + 1]);
+        return;
+    }
+    if args.iter().any(|a| a == "--scale-only") {
+        scale(runs);
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--child") {
         let mode = match args.get(i + 1).map(String::as_str) {
             Some("feature") => BudgetMode::Feature,
@@ -176,4 +283,5 @@ fn main() {
         assert!(status.success(), "{mode} run failed");
     }
     compare_with_smartcore(runs);
+    scale(runs);
 }

@@ -997,3 +997,46 @@ fn calibrate_compares_a_models_costs_with_an_evaluation_on_held_out_transitions(
     let err = fails(&["calibrate", "--model", PAPER, "--data", h, "--budgets=-1"]);
     assert!(err.contains("budget -1"), "{err}");
 }
+
+#[test]
+fn train_estimates_its_memory_and_refuses_above_max_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let (b, m) = (dir.path().join("b.csv"), dir.path().join("m.bftq"));
+    let (b, m) = (b.to_str().unwrap(), m.to_str().unwrap());
+    ok(&["generate", "--transitions", "2000", "--seed", "1", "--out", b]);
+    // Refused before training, with the estimate, and nothing written.
+    let err = fails(&["train", "--data", b, "--out", m, "--max-memory", "1M", "--quiet"]);
+    assert!(
+        err.contains("would need about") && err.contains("above --max-memory 1 MiB"),
+        "{err}"
+    );
+    assert!(!Path::new(m).exists());
+    let out = bftq(&["train", "--data", b, "--out", m, "--max-memory", "lots"]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(!out.status.success() && err.contains("\"lots\" is not a size"), "{err}");
+    // Within the limit: the estimate is printed before the training's bar.
+    let err = ok_stderr(&["train", "--data", b, "--out", m, "--trees", "3", "--max-memory", "4G"]);
+    let line = err.lines().find(|l| l.starts_with("estimated peak memory: ")).unwrap();
+    let mib: f64 = line["estimated peak memory: ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(mib > 16.0 && mib < 200.0, "{line}");
+    // What the file is made of: each action's Q-functions and π/b.
+    let info: Value = serde_json::from_str(&ok(&["inspect", "--model", m])).unwrap();
+    let parts = info["parts"].as_array().unwrap();
+    let kinds: Vec<&str> = parts.iter().map(|p| p["part"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["q", "q", "q", "pi_b"]);
+    assert_eq!(parts[3]["values_per_leaf"], 2 * 3 * 21);
+    assert_eq!(parts[0]["values_per_leaf"], 2 * 21);
+    let bytes: u64 = parts.iter().map(|p| p["bytes"].as_u64().unwrap()).sum();
+    let file = info["file_bytes"].as_u64().unwrap();
+    assert_eq!(file, std::fs::metadata(m).unwrap().len());
+    assert!(bytes < file && bytes > file * 9 / 10, "{bytes} of {file}");
+    for p in parts {
+        assert_eq!(p["trees"], 3);
+        assert!(p["leaves"].as_u64().unwrap() >= 3 && p["nodes"].as_u64().unwrap() >= p["leaves"].as_u64().unwrap());
+    }
+}

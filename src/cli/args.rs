@@ -255,9 +255,39 @@ pub struct TrainArgs {
     /// Comma-separated action names (default a0, a1, ...).
     #[arg(long, value_delimiter = ',')]
     pub action_names: Option<Vec<String>>,
+    /// Refuse to train when the estimated peak memory (printed before
+    /// training) is above this: bytes, or with a unit (`1.5G`, `800M`,
+    /// `800MiB`; K, M, G, T are powers of 1024).
+    #[arg(long, value_parser = parse_size)]
+    pub max_memory: Option<u64>,
     /// No progress bar or summary.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// A size in bytes: a number, optionally followed by K, M, G or T (powers
+/// of 1024, with or without `B` or `iB`).
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a size (e.g. 1.5G, 800M, 1048576)"))?;
+    let shift = match unit.to_ascii_uppercase().as_str() {
+        "" | "B" => 0,
+        "K" | "KB" | "KIB" => 10,
+        "M" | "MB" | "MIB" => 20,
+        "G" | "GB" | "GIB" => 30,
+        "T" | "TB" | "TIB" => 40,
+        _ => return Err(format!("{text:?}: unknown unit {unit:?} (K, M, G or T)")),
+    };
+    let bytes = value * (1u64 << shift) as f64;
+    if !(value.is_finite() && value > 0.0 && bytes < u64::MAX as f64) {
+        return Err(format!("{text:?} is not a size above 0"));
+    }
+    Ok(bytes as u64)
 }
 
 /// `bftq act`.
@@ -375,4 +405,23 @@ pub struct WorldArgs {
     /// Output JSON (default: stdout).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_size;
+
+    #[test]
+    fn sizes_read_as_bytes_with_binary_units() {
+        assert_eq!(parse_size("1048576"), Ok(1 << 20));
+        assert_eq!(parse_size("800M"), Ok(800 << 20));
+        assert_eq!(parse_size("800MiB"), Ok(800 << 20));
+        assert_eq!(parse_size("1.5G"), Ok(3 << 29));
+        assert_eq!(parse_size("2k"), Ok(2048));
+        assert_eq!(parse_size(" 3 GB "), Ok(3 << 30));
+        for bad in ["", "G", "1.5X", "-1G", "0", "nanM", "1e30T"] {
+            let e = parse_size(bad).expect_err(bad);
+            assert!(e.contains(&format!("{bad:?}")), "{bad}: {e}");
+        }
+    }
 }

@@ -94,6 +94,18 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     Ok(p)
 }
 
+/// Bytes in KiB, MiB or GiB, whichever reads best.
+fn human_size(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b < (1u64 << 20) as f64 {
+        format!("{:.0} KiB", b / 1024.0)
+    } else if b < (1u64 << 30) as f64 {
+        format!("{:.0} MiB", b / (1u64 << 20) as f64)
+    } else {
+        format!("{:.2} GiB", b / (1u64 << 30) as f64)
+    }
+}
+
 fn train_cmd(a: TrainArgs) -> Result<()> {
     let params = train_params(&a)?;
     // Check the settings before reading a possibly large batch.
@@ -102,7 +114,25 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
     if !a.quiet {
         eprintln!("{}: {}", a.data.display(), batch.summary());
     }
-    let mut progress = TrainProgress::new(a.quiet);
+    let valid = params.clone().check()?;
+    let estimate = crate::fitted_q::estimate_memory(&batch, params.actions.unwrap_or(batch.n_actions), &valid);
+    if let Some(limit) = a.max_memory.filter(|&l| estimate.bytes > l) {
+        bail!(
+            "training would need about {} at its peak ({}), above --max-memory {}: \
+             train on fewer transitions, fewer trees (--trees) or larger leaves (--min-leaf)",
+            human_size(estimate.bytes),
+            estimate.stage,
+            human_size(limit)
+        );
+    }
+    if !a.quiet {
+        eprintln!(
+            "estimated peak memory: {} ({})",
+            human_size(estimate.bytes),
+            estimate.stage
+        );
+    }
+    let mut progress = TrainProgress::new(a.quiet, 1 + params.floors.len());
     let model = Model::train(&batch, params, &mut progress)?;
     progress.finish();
     model.save(&a.out)?;
@@ -166,8 +196,48 @@ fn inspect_cmd(a: InspectArgs) -> Result<()> {
     if p.has_floors() {
         info["price_floors"] = serde_json::json!(p.floors());
     }
+    info["file_bytes"] = serde_json::json!(std::fs::metadata(&a.model)?.len());
+    info["parts"] = model_parts(p)?;
     say!("{}", serde_json::to_string_pretty(&info)?);
     Ok(())
+}
+
+/// What a model file is made of: every forest (each action's Q-functions,
+/// and π and b, per variant) with its trees, nodes, leaves, values per leaf
+/// and encoded bytes.
+fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
+    use crate::policy::Kind;
+    let part =
+        |name: &str, floor: f64, action: Option<&str>, m: &crate::policy::BudgetModel| -> Result<serde_json::Value> {
+            let f = m.forest();
+            Ok(serde_json::json!({
+                "part": name,
+                "floor": floor,
+                "action": action,
+                "trees": f.trees().len(),
+                "nodes": f.node_count(),
+                "leaves": f.leaf_count(),
+                "values_per_leaf": f.n_outputs(),
+                "bytes": postcard::to_stdvec(f)?.len(),
+            }))
+        };
+    let mut parts = Vec::new();
+    let q_parts = |q: &crate::policy::QFunctions, floor: f64, parts: &mut Vec<serde_json::Value>| -> Result<()> {
+        for (a, m) in q.models().iter().enumerate() {
+            parts.push(part("q", floor, Some(&p.action_names()[a]), m)?);
+        }
+        Ok(())
+    };
+    match p.kind() {
+        Kind::Ftq { q, .. } => q_parts(q, 0.0, &mut parts)?,
+        Kind::Bftq { variants } => {
+            for v in variants {
+                q_parts(&v.q, v.floor, &mut parts)?;
+                parts.push(part("pi_b", v.floor, None, &v.pi_b)?);
+            }
+        }
+    }
+    Ok(serde_json::Value::Array(parts))
 }
 
 fn eval_cmd(a: EvalArgs) -> Result<()> {

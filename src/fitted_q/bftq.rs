@@ -166,6 +166,9 @@ fn bellman_targets(
     }
 }
 
+/// States whose Q-values [`fit_policy`] holds at once.
+pub(crate) const CHUNK_STATES: usize = 1 << 14;
+
 /// [`Solve`] at every batch state and grid budget, then one fit of π and b.
 fn fit_policy(
     batch: &Batch,
@@ -178,24 +181,29 @@ fn fit_policy(
     let grid = params.grid();
     let d = batch.state_dim;
     let (mut q_states, mut scratch) = (Vec::new(), QScratch::default());
-    q.predict(&batch.states, d, grid, &mut q_states, &mut scratch);
     let width = PolicyTargets::width(n_actions);
-    let targets: Vec<f64> = q_states
-        .par_chunks(q.block_len(grid.len()))
-        .map_init(
-            || (Vec::new(), Hull::default()),
-            |(points, hull), q_block| {
-                let mut out = vec![0.0; grid.len() * width];
-                solve.each(q_block, points, hull, |j, action, at, prob| {
-                    let row = &mut out[j * width..(j + 1) * width];
-                    row[action] += prob;
-                    row[n_actions + action] += prob * grid[at];
-                });
-                out
-            },
-        )
-        .flatten()
-        .collect();
+    let mut targets = Vec::with_capacity(batch.len() * grid.len() * width);
+    // A chunk of states at a time: their Q-values are all this holds at once.
+    for states in batch.states.chunks(super::iterate::chunk_size(CHUNK_STATES) * d) {
+        q.predict(states, d, grid, &mut q_states, &mut scratch);
+        let chunk: Vec<f64> = q_states
+            .par_chunks(q.block_len(grid.len()))
+            .map_init(
+                || (Vec::new(), Hull::default()),
+                |(points, hull), q_block| {
+                    let mut out = vec![0.0; grid.len() * width];
+                    solve.each(q_block, points, hull, |j, action, at, prob| {
+                        let row = &mut out[j * width..(j + 1) * width];
+                        row[action] += prob;
+                        row[n_actions + action] += prob * grid[at];
+                    });
+                    out
+                },
+            )
+            .flatten()
+            .collect();
+        targets.extend_from_slice(&chunk);
+    }
     let seed = fit_seed(p.seed, usize::MAX >> 44, 0);
     BudgetModel::fit(
         p.budget_mode,

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use super::{ByAction, IterationReport, Observer, TrainReport, fit_seed, rms_diff};
+use super::{ByAction, IterationReport, Observer, TrainReport, fit_seed};
 use crate::dataset::Batch;
 use crate::params::ValidTrainParams;
 use crate::policy::{BudgetModel, QFunctions, QScratch};
@@ -19,6 +19,27 @@ enum Current {
     Folds(Box<[QFunctions; 2]>),
 }
 
+/// Rows whose targets are updated together: the Q-values of a chunk's next
+/// states (`rows x actions x k x 2`, twice when cross-fitting) are all the
+/// loop holds beside the targets, whatever the batch's size.
+pub(crate) const CHUNK_ROWS: usize = 1 << 14;
+
+#[cfg(test)]
+thread_local! {
+    /// A test's chunk size for [`CHUNK_ROWS`] and the π/b fit's chunks, on
+    /// the thread that trains: chunking must not change a bit of a model.
+    pub(crate) static TEST_CHUNK: std::cell::Cell<Option<usize>> = const { std::cell::Cell::new(None) };
+}
+
+/// `default`, or a test's chunk size.
+pub(crate) fn chunk_size(default: usize) -> usize {
+    #[cfg(test)]
+    if let Some(c) = TEST_CHUNK.with(std::cell::Cell::get) {
+        return c;
+    }
+    default
+}
+
 /// Iterates fitted-Q on `batch` over `grid` until the targets move less than
 /// the tolerance or the cap is hit. Returns the last Q-functions.
 pub(crate) fn iterate(
@@ -32,80 +53,31 @@ pub(crate) fn iterate(
 ) -> (QFunctions, TrainReport) {
     let p = params.get();
     let (n, d, k) = (batch.len(), batch.state_dim, grid.len());
-    let block = n_actions * k * 2;
-    // Only non-terminal rows bootstrap from their next state.
-    let live: Vec<usize> = (0..n).filter(|&i| !batch.dones[i]).collect();
-    let live_next: Vec<f64> = live.iter().flat_map(|&i| batch.next_state(i).iter().copied()).collect();
     // Cross-fitting folds: alternate rows.
-    let fold = |i: usize| i % 2;
-    let folds = [
-        ByAction::of_rows(batch, n_actions, (0..n).filter(|&i| fold(i) == 0)),
-        ByAction::of_rows(batch, n_actions, (0..n).filter(|&i| fold(i) == 1)),
-    ];
+    let folds = p
+        .cross_fit
+        .then(|| [0, 1].map(|f| ByAction::of_rows(batch, n_actions, (0..n).filter(move |&i| fold(i) == f))));
     // Targets, `n x k x [r, c]`; with Q = 0 they are the immediate (r, c).
-    let immediate: Vec<f64> = (0..n)
-        .flat_map(|i| (0..k).flat_map(move |_| [batch.rewards[i], batch.costs[i]]))
-        .collect();
-    let mut targets = immediate.clone();
-    let mut previous: Option<Vec<f64>> = None;
+    let mut targets: Vec<f64> = (0..n).flat_map(|i| immediate(batch, i, k)).collect();
     let mut q = Current::None;
     let mut report = TrainReport::default();
-    let (mut q_next, mut q_other) = (Vec::new(), Vec::new());
-    let mut q_here = vec![0.0; n * k * 2];
-    let mut scratch = QScratch::default();
+    let mut chunk = Chunk::default();
     obs.start(p.iterations);
 
     for iteration in 1..=p.iterations {
-        let (mut prediction_s, mut solve_s) = (0.0, 0.0);
-        let t = Instant::now();
-        match &q {
-            Current::None => {}
-            Current::One(q) => {
-                q.predict(&live_next, d, grid, &mut q_next, &mut scratch);
-                predict_at_rows(q, by_action, d, grid, &mut q_here, &mut scratch);
-            }
-            Current::Folds(qs) => {
-                // Row j of `q_next` chooses with its own fold's Q, `q_other`
-                // values with the other fold's.
-                let mut ab = [Vec::new(), Vec::new()];
-                for (f, q) in qs.iter().enumerate() {
-                    q.predict(&live_next, d, grid, &mut ab[f], &mut scratch);
-                    predict_at_rows(q, &folds[f], d, grid, &mut q_here, &mut scratch);
-                }
-                q_next.resize(ab[0].len(), 0.0);
-                q_other.resize(ab[0].len(), 0.0);
-                for (j, &i) in live.iter().enumerate() {
-                    let r = j * block..(j + 1) * block;
-                    q_next[r.clone()].copy_from_slice(&ab[fold(i)][r.clone()]);
-                    q_other[r.clone()].copy_from_slice(&ab[1 - fold(i)][r]);
-                }
-            }
+        let mut sums = Sums::default();
+        let size = chunk_size(CHUNK_ROWS);
+        for lo in (0..n).step_by(size) {
+            let rows = lo..(lo + size).min(n);
+            chunk.update(batch, n_actions, grid, &q, rows, bootstrap, &mut targets, &mut sums);
         }
-        if !matches!(q, Current::None) {
-            prediction_s = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            targets.copy_from_slice(&immediate);
-            let value = if matches!(q, Current::Folds(_)) {
-                &q_other
-            } else {
-                &q_next
-            };
-            bootstrap(&live, &q_next, value, &mut targets);
-            solve_s = t.elapsed().as_secs_f64();
-        }
-        let residual = |o: usize| {
-            rms_diff(
-                targets.iter().skip(o).step_by(2).copied(),
-                q_here.iter().skip(o).step_by(2).copied(),
-            )
-        };
-        let target_change = previous
-            .as_ref()
-            .map(|prev| rms_diff(targets.iter().copied(), prev.iter().copied()));
+        let (prediction_s, solve_s) = (sums.prediction_s, sums.solve_s);
+        let residual = |o: usize| sums.residual[o].rms();
+        let target_change = (iteration > 1).then(|| sums.change.rms());
         let t = Instant::now();
         let converged = target_change.is_some_and(|c| c < p.tolerance);
         let last = converged || iteration == p.iterations;
-        q = if p.cross_fit && !last {
+        q = if let Some(folds) = folds.as_ref().filter(|_| !last) {
             Current::Folds(Box::new([
                 fit_q(&folds[0], &targets, d, grid, params, iteration),
                 fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12)),
@@ -128,7 +100,6 @@ pub(crate) fn iterate(
             report.converged = true;
             break;
         }
-        previous = Some(targets.clone());
     }
     let Current::One(q) = q else {
         unreachable!("the last iteration fits one set of Q-functions")
@@ -136,17 +107,178 @@ pub(crate) fn iterate(
     (q, report)
 }
 
-/// Q(s_i, a_i, β_j) for the rows of `by`, into their places in `out` (`n x k x 2`).
-fn predict_at_rows(q: &QFunctions, by: &ByAction, d: usize, grid: &[f64], out: &mut [f64], s: &mut QScratch) {
-    let k2 = grid.len() * 2;
-    let mut one = Vec::new();
-    for (a, rows) in by.rows.iter().enumerate() {
-        if rows.is_empty() {
-            continue;
+/// The cross-fitting fold of batch row `i`.
+fn fold(i: usize) -> usize {
+    i % 2
+}
+
+/// Row `i`'s immediate (r, c) at each of `k` grid budgets.
+fn immediate(batch: &Batch, i: usize, k: usize) -> impl Iterator<Item = f64> + '_ {
+    (0..k).flat_map(move |_| [batch.rewards[i], batch.costs[i]])
+}
+
+/// A sum of squared differences, summed in row order so that the root mean
+/// square is the same bit for bit however the rows are chunked.
+#[derive(Default)]
+struct SquaredSum {
+    sum: f64,
+    count: usize,
+}
+
+impl SquaredSum {
+    fn add(&mut self, a: f64, b: f64) {
+        self.sum += (a - b) * (a - b);
+        self.count += 1;
+    }
+
+    fn rms(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            (self.sum / self.count as f64).sqrt()
         }
-        q.predict_action(a, &by.states[a], d, grid, &mut one, s);
-        for (j, &i) in rows.iter().enumerate() {
-            out[i * k2..(i + 1) * k2].copy_from_slice(&one[j * k2..(j + 1) * k2]);
+    }
+}
+
+/// What one iteration measures while it updates the targets.
+#[derive(Default)]
+struct Sums {
+    /// The targets against the current Q at the rows: reward, cost.
+    residual: [SquaredSum; 2],
+    /// The targets against the previous iteration's.
+    change: SquaredSum,
+    prediction_s: f64,
+    solve_s: f64,
+}
+
+/// Reusable buffers of one chunk of rows.
+#[derive(Default)]
+struct Chunk {
+    live: Vec<usize>,
+    live_next: Vec<f64>,
+    q_next: Vec<f64>,
+    q_other: Vec<f64>,
+    folds: [Vec<f64>; 2],
+    q_here: Vec<f64>,
+    old: Vec<f64>,
+    states: Vec<f64>,
+    one: Vec<f64>,
+    scratch: QScratch,
+}
+
+impl Chunk {
+    /// The new targets of `rows`, with the residual and the change of
+    /// their targets added to `sums`.
+    #[allow(clippy::too_many_arguments)]
+    fn update(
+        &mut self,
+        batch: &Batch,
+        n_actions: usize,
+        grid: &[f64],
+        q: &Current,
+        rows: std::ops::Range<usize>,
+        bootstrap: &Bootstrap<'_>,
+        targets: &mut [f64],
+        sums: &mut Sums,
+    ) {
+        let k2 = grid.len() * 2;
+        let span = rows.start * k2..rows.end * k2;
+        // Only non-terminal rows bootstrap from their next state.
+        self.live.clear();
+        self.live.extend(rows.clone().filter(|&i| !batch.dones[i]));
+        self.live_next.clear();
+        for &i in &self.live {
+            self.live_next.extend_from_slice(batch.next_state(i));
+        }
+        self.q_here.clear();
+        self.q_here.resize(span.len(), 0.0);
+        let t = Instant::now();
+        match q {
+            Current::None => {}
+            Current::One(q) => {
+                q.predict(
+                    &self.live_next,
+                    batch.state_dim,
+                    grid,
+                    &mut self.q_next,
+                    &mut self.scratch,
+                );
+                self.predict_here(q, batch, n_actions, grid, rows.clone(), |_| true);
+            }
+            Current::Folds(qs) => {
+                // Row i of `q_next` chooses with its own fold's Q, `q_other`
+                // values with the other fold's.
+                for (f, q) in qs.iter().enumerate() {
+                    let mut out = std::mem::take(&mut self.folds[f]);
+                    q.predict(&self.live_next, batch.state_dim, grid, &mut out, &mut self.scratch);
+                    self.folds[f] = out;
+                    self.predict_here(q, batch, n_actions, grid, rows.clone(), |i| fold(i) == f);
+                }
+                let block = n_actions * k2;
+                self.q_next.resize(self.folds[0].len(), 0.0);
+                self.q_other.resize(self.folds[0].len(), 0.0);
+                for (j, &i) in self.live.iter().enumerate() {
+                    let r = j * block..(j + 1) * block;
+                    self.q_next[r.clone()].copy_from_slice(&self.folds[fold(i)][r.clone()]);
+                    self.q_other[r.clone()].copy_from_slice(&self.folds[1 - fold(i)][r]);
+                }
+            }
+        }
+        sums.prediction_s += t.elapsed().as_secs_f64();
+        self.old.clear();
+        self.old.extend_from_slice(&targets[span.clone()]);
+        if !matches!(q, Current::None) {
+            let t = Instant::now();
+            for i in rows.clone() {
+                let dst = &mut targets[i * k2..(i + 1) * k2];
+                dst.iter_mut()
+                    .zip(immediate(batch, i, grid.len()))
+                    .for_each(|(t, v)| *t = v);
+            }
+            let value = if matches!(q, Current::Folds(_)) {
+                &self.q_other
+            } else {
+                &self.q_next
+            };
+            bootstrap(&self.live, &self.q_next, value, targets);
+            sums.solve_s += t.elapsed().as_secs_f64();
+        }
+        let new = &targets[span];
+        for (o, sum) in sums.residual.iter_mut().enumerate() {
+            new.iter()
+                .skip(o)
+                .step_by(2)
+                .zip(self.q_here.iter().skip(o).step_by(2))
+                .for_each(|(a, b)| sum.add(*a, *b));
+        }
+        new.iter().zip(&self.old).for_each(|(a, b)| sums.change.add(*a, *b));
+    }
+
+    /// Q(s_i, a_i, β_j) into `q_here` for the rows of `rows` that `keep`.
+    fn predict_here(
+        &mut self,
+        q: &QFunctions,
+        batch: &Batch,
+        n_actions: usize,
+        grid: &[f64],
+        rows: std::ops::Range<usize>,
+        keep: impl Fn(usize) -> bool,
+    ) {
+        let k2 = grid.len() * 2;
+        for a in 0..n_actions {
+            let mine = || rows.clone().filter(|&i| batch.actions[i] == a && keep(i));
+            self.states.clear();
+            for i in mine() {
+                self.states.extend_from_slice(batch.state(i));
+            }
+            if self.states.is_empty() {
+                continue;
+            }
+            q.predict_action(a, &self.states, batch.state_dim, grid, &mut self.one, &mut self.scratch);
+            for (j, i) in mine().enumerate() {
+                let dst = (i - rows.start) * k2;
+                self.q_here[dst..dst + k2].copy_from_slice(&self.one[j * k2..(j + 1) * k2]);
+            }
         }
     }
 }

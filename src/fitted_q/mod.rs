@@ -11,8 +11,10 @@
 mod bftq;
 mod ftq;
 pub(crate) mod iterate;
+mod memory;
 mod report;
 
+pub use memory::{MemoryEstimate, estimate as estimate_memory};
 pub use report::{FloorReport, IterationReport, Observer, TrainReport};
 
 use crate::dataset::Batch;
@@ -136,16 +138,6 @@ impl ByAction {
 /// A seed for the fit of `action` at `iteration`, derived from the run's seed.
 pub(crate) fn fit_seed(seed: u64, iteration: usize, action: usize) -> u64 {
     crate::rng::Rng::stream(seed, ((iteration as u64) << 20) | action as u64).next_u64()
-}
-
-/// Root mean square of `a - b`.
-pub(crate) fn rms_diff(a: impl Iterator<Item = f64>, b: impl Iterator<Item = f64>) -> f64 {
-    let (mut s, mut n) = (0.0, 0usize);
-    for (x, y) in a.zip(b) {
-        s += (x - y) * (x - y);
-        n += 1;
-    }
-    if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
 }
 
 #[cfg(test)]

@@ -338,3 +338,53 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         }
     }
 }
+
+#[test]
+fn chunking_the_targets_changes_no_bit_of_a_model() {
+    // A random batch of the built-in world, trained with every row in one
+    // chunk and with chunks of 7 rows (the last one short): plain, with
+    // floors, cross-fitted and FTQ, the same policies and reports.
+    let batch = crate::env::generate(&crate::env::World::paper_5x5(), 300, 4);
+    let base = TrainParams {
+        iterations: 4,
+        tolerance: 0.0,
+        regressor: ForestParams {
+            trees: 3,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    };
+    let settings = [
+        base.clone(),
+        TrainParams {
+            floors: vec![2.0],
+            ..base.clone()
+        },
+        TrainParams {
+            cross_fit: true,
+            ..base.clone()
+        },
+        TrainParams {
+            algo: crate::params::Algorithm::Ftq,
+            lambda: 3.0,
+            ..base
+        },
+    ];
+    for params in settings {
+        let checked = params.clone().check().expect("valid");
+        let whole = train(&batch, names(3), &checked, &mut ()).expect("trains");
+        iterate::TEST_CHUNK.with(|c| c.set(Some(7)));
+        let chunked = train(&batch, names(3), &checked, &mut ());
+        iterate::TEST_CHUNK.with(|c| c.set(None));
+        let chunked = chunked.expect("trains");
+        assert_eq!(whole.policy, chunked.policy, "{params:?}");
+        let residuals = |t: &Trained| {
+            t.report
+                .iterations
+                .iter()
+                .map(|r| (r.residual_r, r.residual_c, r.target_change))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(residuals(&whole), residuals(&chunked), "{params:?}");
+    }
+}

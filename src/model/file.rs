@@ -3,13 +3,14 @@
 use std::io::Write;
 use std::path::Path;
 
+use postcard::ser_flavors;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::record::{Record, RecordRef};
 use crate::dataset::Summary;
 use crate::fitted_q::TrainReport;
-use crate::hash::fnv1a64;
+use crate::hash::{Fnv64, fnv1a64};
 use crate::params::{Algorithm, TrainParams, budget_grid};
 use crate::policy::BudgetedPolicy;
 
@@ -72,35 +73,66 @@ pub struct Model {
 impl Model {
     /// The file bytes of this model.
     pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
+        let mut out = Vec::new();
+        self.write_to(&mut out, "<memory>")?;
+        Ok(out)
+    }
+
+    /// Writes the file bytes of this model to `w` as they are encoded, with
+    /// no copy of the file in memory (a model of a large batch is hundreds
+    /// of megabytes); `name` labels errors.
+    pub fn write_to<W: Write>(&self, w: W, name: &str) -> Result<(), ModelError> {
         let encode = |reason: String| ModelError::Corrupt {
-            path: "<memory>".into(),
+            path: name.into(),
             reason: format!("cannot encode: {reason}"),
+        };
+        let io = |source| ModelError::Io {
+            path: name.into(),
+            source,
         };
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
         let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
-        let mut policy = postcard::to_stdvec(&record).map_err(|e| encode(e.to_string()))?;
         let version = if self.info.params.cost_kappa > 0.0 {
-            let floored = postcard::to_stdvec(floored).map_err(|e| encode(e.to_string()))?;
-            policy.extend_from_slice(&floored);
             3
         } else if floored.is_empty() {
             1
         } else {
-            let floored = postcard::to_stdvec(floored).map_err(|e| encode(e.to_string()))?;
-            policy.extend_from_slice(&floored);
             2
         };
-        let mut payload = Vec::with_capacity(8 + info.len() + policy.len());
-        payload.extend_from_slice(&(info.len() as u64).to_le_bytes());
-        payload.extend_from_slice(&info);
-        payload.extend_from_slice(&policy);
-        let mut out = Vec::with_capacity(HEADER + payload.len() + 8);
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&u32::to_le_bytes(version));
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&payload);
-        out.extend_from_slice(&fnv1a64(&payload).to_le_bytes());
-        Ok(out)
+        let size = |r: Result<usize, postcard::Error>| r.map_err(|e| encode(e.to_string()));
+        let record_len = size(postcard::serialize_with_flavor(&record, ser_flavors::Size::default()))?;
+        let floored_len = if version == 1 {
+            0
+        } else {
+            size(postcard::serialize_with_flavor(floored, ser_flavors::Size::default()))?
+        };
+        let payload_len = 8 + info.len() + record_len + floored_len;
+        let mut w = std::io::BufWriter::with_capacity(1 << 16, w);
+        w.write_all(MAGIC).map_err(io)?;
+        w.write_all(&u32::to_le_bytes(version)).map_err(io)?;
+        w.write_all(&(payload_len as u64).to_le_bytes()).map_err(io)?;
+        let mut payload = Hashing {
+            inner: w,
+            hash: Fnv64::default(),
+            error: None,
+        };
+        payload.write_all(&(info.len() as u64).to_le_bytes()).map_err(io)?;
+        payload.write_all(&info).map_err(io)?;
+        // A failed write surfaces from postcard as its own error: the
+        // writer keeps the I/O error to report.
+        let mut serialized = postcard::to_io(&record, &mut payload).map(|_| ());
+        if serialized.is_ok() && version > 1 {
+            serialized = postcard::to_io(floored, &mut payload).map(|_| ());
+        }
+        if let Err(e) = serialized {
+            return Err(match payload.error.take() {
+                Some(source) => io(source),
+                None => encode(e.to_string()),
+            });
+        }
+        let Hashing { inner: mut w, hash, .. } = payload;
+        w.write_all(&hash.finish().to_le_bytes()).map_err(io)?;
+        w.flush().map_err(io)
     }
 
     /// Writes the model to `path` atomically (a temporary file renamed over
@@ -110,12 +142,15 @@ impl Model {
             path: path.display().to_string(),
             source,
         };
-        let bytes = self.to_bytes()?;
         let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(&bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
-        drop(f);
+        let written = std::fs::File::create(&tmp).map_err(io).and_then(|f| {
+            self.write_to(&f, &path.display().to_string())?;
+            f.sync_all().map_err(io)
+        });
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
         std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             io(e)
@@ -232,12 +267,18 @@ impl Model {
             path: "<memory>".into(),
             reason: format!("cannot encode: {e}"),
         };
-        let mut h = crate::hash::Fnv64::default();
+        // The policy's bytes are hashed as they are encoded, never held.
+        let mut h = Hashing {
+            inner: std::io::sink(),
+            hash: Fnv64::default(),
+            error: None,
+        };
         let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
-        h.write(&postcard::to_stdvec(&record).map_err(encode)?);
+        postcard::to_io(&record, &mut h).map_err(encode)?;
         if !floored.is_empty() {
-            h.write(&postcard::to_stdvec(floored).map_err(encode)?);
+            postcard::to_io(floored, &mut h).map_err(encode)?;
         }
+        let mut h = h.hash;
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
         h.write(self.info.data_fingerprint.as_bytes());
         Ok(format!("{:016x}", h.finish()))
@@ -276,5 +317,33 @@ impl Model {
             ));
         }
         Ok(())
+    }
+}
+
+/// A writer that hashes what passes through it (the payload's checksum)
+/// and keeps the first I/O error it meets.
+struct Hashing<W> {
+    inner: W,
+    hash: Fnv64,
+    error: Option<std::io::Error>,
+}
+
+impl<W: Write> Write for Hashing<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match self.inner.write(buf) {
+            Ok(n) => {
+                self.hash.write(&buf[..n]);
+                Ok(n)
+            }
+            Err(e) => {
+                let kind = e.kind();
+                self.error.get_or_insert(e);
+                Err(kind.into())
+            }
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
     }
 }

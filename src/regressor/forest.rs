@@ -91,6 +91,24 @@ impl Forest {
         &self.trees
     }
 
+    /// Nodes of all trees (leaves included).
+    pub fn node_count(&self) -> usize {
+        self.trees.iter().map(Tree::node_count).sum()
+    }
+
+    /// Leaves of all trees.
+    pub fn leaf_count(&self) -> usize {
+        self.trees
+            .iter()
+            .map(|t| t.leaf_values().len() / self.n_outputs.max(1))
+            .sum()
+    }
+
+    /// Output values per leaf.
+    pub fn n_outputs(&self) -> usize {
+        self.n_outputs
+    }
+
     /// The largest magnitude output `j` takes in any leaf of any tree: no
     /// prediction of that output, at any input, is further from 0.
     ///
