@@ -24,6 +24,12 @@ enum Current {
 /// loop holds beside the targets, whatever the batch's size.
 pub(crate) const CHUNK_ROWS: usize = 1 << 14;
 
+/// Rows the Bellman residual of an iteration is measured on, at most
+/// (every `n / RESIDUAL_ROWS`-th row of a larger batch): the residual is a
+/// report, and predicting the Q-functions at every row for it took a third
+/// of the prediction time at a million rows.
+const RESIDUAL_ROWS: usize = 1 << 16;
+
 #[cfg(test)]
 thread_local! {
     /// A test's chunk size for [`CHUNK_ROWS`] and the π/b fit's chunks, on
@@ -143,7 +149,7 @@ impl SquaredSum {
 /// What one iteration measures while it updates the targets.
 #[derive(Default)]
 struct Sums {
-    /// The targets against the current Q at the rows: reward, cost.
+    /// The targets against the current Q at the measured rows: reward, cost.
     residual: [SquaredSum; 2],
     /// The targets against the previous iteration's.
     change: SquaredSum,
@@ -183,6 +189,8 @@ impl Chunk {
     ) {
         let k2 = grid.len() * 2;
         let span = rows.start * k2..rows.end * k2;
+        let stride = batch.len().div_ceil(RESIDUAL_ROWS);
+        let measured = |i: usize| i.is_multiple_of(stride);
         // Only non-terminal rows bootstrap from their next state.
         self.live.clear();
         self.live.extend(rows.clone().filter(|&i| !batch.dones[i]));
@@ -203,7 +211,7 @@ impl Chunk {
                     &mut self.q_next,
                     &mut self.scratch,
                 );
-                self.predict_here(q, batch, n_actions, grid, rows.clone(), |_| true);
+                self.predict_here(q, batch, n_actions, grid, rows.clone(), measured);
             }
             Current::Folds(qs) => {
                 // Row i of `q_next` chooses with its own fold's Q, `q_other`
@@ -212,7 +220,7 @@ impl Chunk {
                     let mut out = std::mem::take(&mut self.folds[f]);
                     q.predict(&self.live_next, batch.state_dim, grid, &mut out, &mut self.scratch);
                     self.folds[f] = out;
-                    self.predict_here(q, batch, n_actions, grid, rows.clone(), |i| fold(i) == f);
+                    self.predict_here(q, batch, n_actions, grid, rows.clone(), |i| measured(i) && fold(i) == f);
                 }
                 let block = n_actions * k2;
                 self.q_next.resize(self.folds[0].len(), 0.0);
@@ -244,12 +252,16 @@ impl Chunk {
             sums.solve_s += t.elapsed().as_secs_f64();
         }
         let new = &targets[span];
-        for (o, sum) in sums.residual.iter_mut().enumerate() {
-            new.iter()
-                .skip(o)
-                .step_by(2)
-                .zip(self.q_here.iter().skip(o).step_by(2))
-                .for_each(|(a, b)| sum.add(*a, *b));
+        for i in rows.clone().filter(|&i| measured(i)) {
+            let at = (i - rows.start) * k2..(i - rows.start + 1) * k2;
+            for (o, sum) in sums.residual.iter_mut().enumerate() {
+                new[at.clone()]
+                    .iter()
+                    .skip(o)
+                    .step_by(2)
+                    .zip(self.q_here[at.clone()].iter().skip(o).step_by(2))
+                    .for_each(|(a, b)| sum.add(*a, *b));
+            }
         }
         new.iter().zip(&self.old).for_each(|(a, b)| sums.change.add(*a, *b));
     }
