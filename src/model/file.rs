@@ -344,6 +344,12 @@ impl<W: Write> Write for Hashing<W> {
     }
 
     fn flush(&mut self) -> std::io::Result<()> {
-        self.inner.flush()
+        // postcard flushes at the end of its encoding: a buffered write that
+        // fails surfaces here.
+        self.inner.flush().map_err(|e| {
+            let kind = e.kind();
+            self.error.get_or_insert(e);
+            kind.into()
+        })
     }
 }

@@ -1,5 +1,7 @@
+use super::record::RecordRef;
 use super::*;
 use crate::fitted_q::tests::{fig3_batch, policy_of};
+use crate::hash::fnv1a64;
 use crate::params::TrainParams;
 use crate::policy::BudgetedPolicy;
 
@@ -184,4 +186,43 @@ fn the_shipped_model_reads_and_writes_back_its_own_bytes() {
         "the shipped model does not write back its bytes"
     );
     assert_eq!(m.fingerprint().expect("fp"), "c6ebc63e887219f8");
+}
+
+#[test]
+fn a_failed_write_reports_the_device_and_leaves_no_file() {
+    let m = model_with(vec![2.0]);
+    // A real device that refuses every write: the OS's words come through.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let e = m.write_to(&full, "/dev/full").expect_err("no space");
+    assert!(matches!(e, ModelError::Io { .. }), "{e}");
+    assert!(
+        e.to_string().starts_with("/dev/full: ") && e.to_string().contains("space"),
+        "{e}"
+    );
+    // Streaming writes the bytes the checksum covers.
+    let mut streamed = Vec::new();
+    m.write_to(&mut streamed, "m").expect("writes");
+    assert_eq!(Model::from_bytes(&streamed, "m").expect("loads"), m);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let e = m.save(&dir.path().join("missing/m.bftq")).expect_err("no such folder");
+    assert!(matches!(e, ModelError::Io { .. }), "{e}");
+    assert_eq!(std::fs::read_dir(dir.path()).expect("lists").count(), 0);
+}
+
+#[test]
+fn the_fingerprint_hashes_the_encoded_policy_settings_and_data() {
+    for m in [model(), model_with(vec![1.0, 3.0])] {
+        let (record, floored) = RecordRef::of(&m.policy, m.info.params.lambda);
+        let mut bytes = postcard::to_stdvec(&record).expect("encodes");
+        if !floored.is_empty() {
+            bytes.extend(postcard::to_stdvec(floored).expect("encodes"));
+        }
+        bytes.extend(postcard::to_stdvec(&m.info.params).expect("encodes"));
+        bytes.extend(m.info.data_fingerprint.as_bytes());
+        let expected = format!("{:016x}", fnv1a64(&bytes));
+        assert_eq!(m.fingerprint().expect("fingerprints"), expected);
+    }
 }
