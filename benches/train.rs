@@ -9,7 +9,8 @@
 //! written as CSV and `bftq train`'s path with its defaults (read the CSV,
 //! train, save), then a fresh process that loads the file and decides once,
 //! as a replica does: train time, peak memory, file size, load time and the
-//! serving process's memory.
+//! serving process's memory. `BFTQ_BENCH_DISTRACTORS=K` gives those
+//! batches' world K distractor features (states `2 + K` wide).
 //!
 //! Each run is a child process of its own so that its peak resident memory
 //! (VmHWM) is its own. Figures are medians of `BFTQ_BENCH_RUNS` runs
@@ -187,9 +188,10 @@ fn serve_child(path: &str) {
     let model = Model::load(std::path::Path::new(path)).unwrap();
     let load = t.elapsed().as_secs_f64();
     let mut rng = bftq::rng::Rng::stream(0, 0);
+    let state = vec![0.0; model.policy.state_dim()];
     let d = model
         .policy
-        .act(&[0.0, 0.0], 0.1, bftq::policy::Mode::Fitted, &mut rng)
+        .act(&state, 0.1, bftq::policy::Mode::Fitted, &mut rng)
         .unwrap();
     std::hint::black_box(d);
     println!("{load} {} {}", peak_rss_mib(), status_mib("VmRSS:"));
@@ -218,8 +220,16 @@ fn scale(runs: usize) {
         .split(',')
         .map(|v| v.trim().parse().unwrap())
         .collect();
+    let world = World {
+        distractors: std::env::var("BFTQ_BENCH_DISTRACTORS").map_or(0, |v| v.trim().parse().unwrap()),
+        ..World::paper_5x5()
+    };
+    let wide = match world.distractors {
+        0 => String::new(),
+        k => format!(" with {k} distractor features (states {} wide)", k + 2),
+    };
     println!(
-        "\n`bftq train` with its defaults (10 trees, min leaf 5, 21 budgets, 15 iterations) on batches of the built-in world, then a process that loads the model and decides once; median of {runs} runs:\n"
+        "\n`bftq train` with its defaults (10 trees, min leaf 5, 21 budgets, 15 iterations) on batches of the built-in world{wide}, then a process that loads the model and decides once; median of {runs} runs:\n"
     );
     println!(
         "| transitions | train | regression | prediction | hull+SOLVE | π/b fit | peak RSS | model file | load | load peak RSS | serving RSS |"
@@ -229,7 +239,7 @@ fn scale(runs: usize) {
     for n in sizes {
         let data = dir.path().join(format!("batch-{n}.csv"));
         let out = dir.path().join(format!("model-{n}.bftq"));
-        bftq::dataset::write_csv(&data, &generate(&World::paper_5x5(), n, 1)).unwrap();
+        bftq::dataset::write_csv(&data, &generate(&world, n, 1)).unwrap();
         let (data, out) = (data.to_str().unwrap(), out.to_str().unwrap());
         let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 9];
         for _ in 0..runs {

@@ -234,6 +234,7 @@ paths:
                     min_leaf: 5
                     max_depth: 0
                     candidates: 0
+                    max_leaves: 4096
                   seed: 1
         "500":
           $ref: "#/components/responses/Internal"
@@ -1725,6 +1726,11 @@ components:
           $ref: "#/components/schemas/Count"
         candidates:
           description: Candidate splits per node for extra-trees (0 is one per feature).
+          $ref: "#/components/schemas/Count"
+        max_leaves:
+          description: >-
+            Leaves per tree at most (trees that would grow more are grown best
+            first). Absent for a model trained without a cap.
           $ref: "#/components/schemas/Count"
 
     ErrorCode:

@@ -20,6 +20,7 @@ fn still_world() -> World {
         holes: vec![disc(1.0, 0.0, 0.5)],
         noise_std: 0.0,
         horizon: 20,
+        distractors: 0,
     }
 }
 
@@ -180,6 +181,7 @@ fn json_round_trips_and_matches_the_contract_example() {
             holes: vec![disc(1.0, 1.0, 0.5)],
             noise_std: 0.25,
             horizon: 20,
+            distractors: 0,
         }
     );
     let again = World::from_json_str(&w.to_json_pretty(), "again").unwrap();
@@ -408,6 +410,7 @@ fn generated_move_noise_has_mean_zero_and_std_noise_std() {
         holes: vec![],
         noise_std: 0.25,
         horizon: 48,
+        distractors: 0,
     };
     let batch = generate(&w, 40_000, 2024);
     let mut dx = Vec::new();
@@ -438,6 +441,64 @@ fn sample_state_falls_back_to_start_when_everything_is_terminal() {
         holes: vec![],
         noise_std: 0.0,
         horizon: 3,
+        distractors: 0,
     };
     assert_eq!(w.sample_state(&mut Rng::new(1)), vec![0.0, 0.0]);
+}
+
+#[test]
+fn distractors_widen_the_state_with_features_that_change_nothing() {
+    let plain = World {
+        noise_std: 0.25,
+        ..World::paper_5x5()
+    };
+    let wide = World {
+        distractors: 18,
+        ..plain.clone()
+    };
+    assert_eq!((plain.state_dim(), wide.state_dim()), (2, 20));
+    // The start: the world's, then half-way for each distractor.
+    let start = wide.start();
+    assert_eq!(&start[..2], &plain.start()[..]);
+    assert!(start[2..].iter().all(|&v| v == 2.0), "{start:?}");
+    // A move draws its two normals first, then the distractors: the first
+    // two coordinates, the reward, the cost and the end are the 2-D world's.
+    let mut state = start.clone();
+    for (seed, a) in [MOVE_RIGHT, MOVE_BOTTOM, MOVE_RIGHT].into_iter().enumerate() {
+        let seed = seed as u64;
+        let (narrow, broad) = (
+            plain.step(&state[..2], a, &mut Rng::new(seed)),
+            wide.step(&state, a, &mut Rng::new(seed)),
+        );
+        assert_eq!(&broad.next_state[..2], &narrow.next_state[..]);
+        assert_eq!(
+            (broad.reward, broad.cost, broad.done),
+            (narrow.reward, narrow.cost, narrow.done)
+        );
+        assert_eq!(broad.next_state.len(), 20);
+        assert!(broad.next_state[2..].iter().all(|v| (0.0..=4.0).contains(v)));
+        assert_ne!(broad.next_state[2..], state[2..], "the distractors are drawn afresh");
+        state = broad.next_state;
+    }
+    // A batch has 20-wide states whose distractors spread over [0, 4].
+    let batch = generate(&wide, 2000, 5);
+    assert_eq!(batch.state_dim, 20);
+    let d: Vec<f64> = batch.states.chunks(20).map(|s| s[7]).collect();
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    assert!(
+        (mean - 2.0).abs() < 0.1 && d.iter().all(|v| (0.0..=4.0).contains(v)),
+        "{mean}"
+    );
+    // In JSON: a field, left out when 0, checked when given.
+    let text = wide.to_json_pretty();
+    assert!(text.contains("\"distractors\": 18"), "{text}");
+    assert_eq!(World::from_json_str(&text, "t").unwrap(), wide);
+    assert!(!plain.to_json_pretty().contains("distractors"));
+    let too_many = World {
+        distractors: 1001,
+        ..plain
+    };
+    let (field, message) = invalid_field(too_many.validate().unwrap_err());
+    assert_eq!(field, "distractors");
+    assert!(message.contains("1001"), "{message}");
 }

@@ -23,6 +23,7 @@ fn world(size: usize, goal: Disc, holes: Vec<Disc>, noise_std: f64, horizon: usi
         holes,
         noise_std,
         horizon,
+        distractors: 0,
     }
 }
 

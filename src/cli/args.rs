@@ -246,6 +246,12 @@ pub struct TrainArgs {
     /// Maximum tree depth, 0 for none. [default: 0]
     #[arg(long)]
     pub max_depth: Option<usize>,
+    /// Leaves per tree at most, 0 for no cap; a tree that would grow more
+    /// makes the splits that lower its error most first. Bounds the model's
+    /// size on large batches (a forest on fewer than this x min-leaf rows is
+    /// the same without it). [default: 4096]
+    #[arg(long)]
+    pub max_leaves: Option<usize>,
     /// Seed of the randomised trees. [default: 0]
     #[arg(long)]
     pub seed: Option<u64>,

@@ -85,6 +85,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     if let Some(v) = a.max_depth {
         p.regressor.max_depth = v;
     }
+    if let Some(v) = a.max_leaves {
+        p.regressor.max_leaves = v;
+    }
     if a.actions.is_some() {
         p.actions = a.actions;
     }
@@ -97,7 +100,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
 /// Bytes in KiB, MiB or GiB, whichever reads best.
 fn human_size(bytes: u64) -> String {
     let b = bytes as f64;
-    if b < (1u64 << 20) as f64 {
+    if bytes < 1024 {
+        format!("{bytes} B")
+    } else if b < (1u64 << 20) as f64 {
         format!("{:.0} KiB", b / 1024.0)
     } else if b < (1u64 << 30) as f64 {
         format!("{:.0} MiB", b / (1u64 << 20) as f64)
@@ -119,7 +124,8 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
     if let Some(limit) = a.max_memory.filter(|&l| estimate.bytes > l) {
         bail!(
             "training would need about {} at its peak ({}), above --max-memory {}: \
-             train on fewer transitions, fewer trees (--trees) or larger leaves (--min-leaf)",
+             train on fewer transitions, fewer trees (--trees), larger leaves (--min-leaf) \
+             or fewer of them (--max-leaves)",
             human_size(estimate.bytes),
             estimate.stage,
             human_size(limit)

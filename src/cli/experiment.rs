@@ -59,6 +59,9 @@ pub struct ExperimentArgs {
     /// Minimum samples per leaf. [default: 5]
     #[arg(long)]
     pub min_leaf: Option<usize>,
+    /// Leaves per tree at most, as `bftq train --max-leaves`. [default: 4096]
+    #[arg(long)]
+    pub max_leaves: Option<usize>,
     /// BFTQ: comma-separated price floors, as `bftq train --floors`. [default: none]
     #[arg(long, value_delimiter = ',')]
     pub floors: Option<Vec<f64>>,
@@ -106,6 +109,9 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     }
     if let Some(v) = a.min_leaf {
         cfg.train.regressor.min_leaf = v;
+    }
+    if let Some(v) = a.max_leaves {
+        cfg.train.regressor.max_leaves = v;
     }
     if let Some(v) = &a.floors {
         cfg.train.floors = v.clone();
@@ -163,6 +169,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.min_leaf {
         cfg.train.regressor.min_leaf = v;
+    }
+    if let Some(v) = a.max_leaves {
+        cfg.train.regressor.max_leaves = v;
     }
     if let Some(v) = a.cross_fit {
         cfg.train.cross_fit = v;

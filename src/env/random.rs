@@ -69,6 +69,7 @@ impl World {
             holes,
             noise_std: 0.25,
             horizon: size.saturating_mul(4),
+            distractors: 0,
         }
     }
 }

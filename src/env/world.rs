@@ -66,7 +66,20 @@ pub struct World {
     /// Maximum number of steps of an episode.
     #[serde(deserialize_with = "de_horizon")]
     pub horizon: usize,
+    /// Features appended to the state that carry nothing: each uniform in
+    /// [0, N - 1], drawn afresh by every move (and by a batch's state
+    /// draws), half-way at the start. A policy must learn to ignore them:
+    /// states are `2 + distractors` wide. 0 (the default) is the 2-D world.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub distractors: usize,
 }
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+/// Most distractor features a world may have.
+pub const MAX_DISTRACTORS: usize = 1000;
 
 impl World {
     /// Reads, parses and checks a world file.
@@ -128,6 +141,15 @@ impl World {
                 format!("must be a finite number >= 0, found {}", self.noise_std),
             ));
         }
+        if self.distractors > MAX_DISTRACTORS {
+            return Err(invalid(
+                "distractors",
+                format!(
+                    "must be an integer in 0..={MAX_DISTRACTORS}, found {}",
+                    self.distractors
+                ),
+            ));
+        }
         if self.horizon < 1 {
             return Err(invalid(
                 "horizon",
@@ -159,6 +181,12 @@ impl World {
         self.goal.contains(p) || self.holes.iter().any(|h| h.contains(p))
     }
 
+    /// Appends the distractor features, uniform in [0, N - 1].
+    fn draw_distractors(&self, state: &mut Vec<f64>, rng: &mut Rng) {
+        let hi = self.max_coord();
+        state.extend((0..self.distractors).map(|_| rng.uniform_in(0.0, hi)));
+    }
+
     /// Clips to [0, N - 1]; `max`/`min` rather than `clamp`, which panics on
     /// the empty range an unchecked world with size 0 would give.
     fn clip(&self, v: f64) -> f64 {
@@ -168,7 +196,7 @@ impl World {
 
 impl Env for World {
     fn state_dim(&self) -> usize {
-        2
+        2 + self.distractors
     }
 
     fn n_actions(&self) -> usize {
@@ -180,12 +208,15 @@ impl Env for World {
     }
 
     fn start(&self) -> Vec<f64> {
-        self.start.to_vec()
+        let mut s = self.start.to_vec();
+        s.resize(self.state_dim(), self.max_coord() / 2.0);
+        s
     }
 
     /// docs/formats.md §2. A move always draws two normals (x noise, then y noise),
     /// even with `noise_std == 0`, so the random stream advances the same way
-    /// whatever the noise level; `dont_move` draws nothing.
+    /// whatever the noise level, then one uniform per distractor;
+    /// `dont_move` draws nothing.
     ///
     /// # Panics
     /// If `state` has fewer than 2 entries or `action >= 3`: both are
@@ -218,8 +249,10 @@ impl Env for World {
         } else {
             (0.0, 0.0, false)
         };
+        let mut next_state = p.to_vec();
+        self.draw_distractors(&mut next_state, rng);
         Step {
-            next_state: p.to_vec(),
+            next_state,
             reward,
             cost,
             done,
@@ -240,10 +273,12 @@ impl Env for World {
             let x = rng.uniform_in(0.0, hi);
             let y = rng.uniform_in(0.0, hi);
             if !self.is_terminal([x, y]) {
-                return vec![x, y];
+                let mut s = vec![x, y];
+                self.draw_distractors(&mut s, rng);
+                return s;
             }
         }
-        self.start.to_vec()
+        self.start()
     }
 }
 

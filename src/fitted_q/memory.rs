@@ -7,12 +7,13 @@
 //! the Bellman targets, the per-action regression targets, the trees being
 //! grown, the π/b targets, the encoded file) with the leaf counts an
 //! extra-trees forest grows: about one leaf per [`ROWS_PER_LEAF`] × min-leaf
-//! rows. `docs/performance.md` compares it with the measured peak.
+//! rows, up to the cap on leaves. `docs/performance.md` compares it with the measured peak.
 
 use super::bftq::CHUNK_STATES;
 use super::iterate::CHUNK_ROWS;
 use crate::dataset::Batch;
 use crate::params::{Algorithm, BudgetMode, ValidTrainParams};
+use crate::regressor::COPY_BYTES;
 
 /// Rows per leaf of a fitted tree, per unit of `min_leaf`: 1.9 on the
 /// Q-functions and 2.2 on π and b of the default model (`bftq inspect`'s
@@ -55,7 +56,12 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     };
     let largest = batch_largest_action(batch, n_actions) as f64;
     // Every forest a run keeps: leaves of `outputs` f32 values and two nodes each.
-    let forest = |rows: f64, outputs: f64| trees * (rows / leaf_rows).max(1.0) * (outputs * 4.0 + 2.0 * NODE_BYTES);
+    let cap = match p.regressor.max_leaves {
+        0 => f64::INFINITY,
+        l => l as f64,
+    };
+    let forest =
+        |rows: f64, outputs: f64| trees * (rows / leaf_rows).clamp(1.0, cap) * (outputs * 4.0 + 2.0 * NODE_BYTES);
     let q_set: f64 = (0..n_actions)
         .map(|i| forest(batch_count(batch, i) as f64 * rows_per, outputs))
         .sum();
@@ -72,8 +78,16 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     // The batch as read, and its rows grouped by action.
     let data = n * (2.0 * d * f64s + 3.0 * f64s + 1.0) + n * (d * f64s + f64s);
     let targets = n * 2.0 * k * f64s;
-    // Per grown tree: its row indices, and (feature mode) the augmented rows.
-    let growing = |rows: f64| threads * rows * 4.0;
+    // Per tree growing: its row indices, or the copy of its rows when small
+    // enough (`COPY_BYTES`).
+    let inputs = match p.budget_mode {
+        BudgetMode::Axis => d,
+        BudgetMode::Feature => d + 1.0,
+    };
+    let growing = |rows: f64, outputs: f64| {
+        let copy = rows * (inputs + outputs) * f64s;
+        threads * if copy <= COPY_BYTES as f64 { copy } else { rows * 4.0 }
+    };
     // The Q-values of a chunk of next states (twice, and the two folds',
     // when cross-fitting), and of a chunk of states with their π/b targets.
     let chunk = n.min(CHUNK_ROWS as f64) * (a * 2.0 * k * f64s) * if p.cross_fit { 4.0 } else { 1.0 };
@@ -94,11 +108,17 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
         + q_sets * q_set
         + largest * 2.0 * k * f64s
         + feature_rows(largest)
-        + growing(largest * rows_per)
+        + growing(largest * rows_per, outputs)
         + kept;
     // Fitting π and b: the final Q-functions, the π/b targets and trees.
-    let pi_fit =
-        data + q_set + n * k * 2.0 * a * f64s + policy_chunk + feature_rows(n) + growing(n * rows_per) + pi_b + kept;
+    let pi_fit = data
+        + q_set
+        + n * k * 2.0 * a * f64s
+        + policy_chunk
+        + feature_rows(n)
+        + growing(n * rows_per, pi_b_outputs)
+        + pi_b
+        + kept;
     // Saving: every forest, and the file's bytes.
     let all = variants * (q_set + pi_b);
     let save = data + 2.0 * all;

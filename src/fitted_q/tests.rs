@@ -25,6 +25,7 @@ pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
             min_leaf: 1,
             max_depth: 0,
             candidates: 0,
+            max_leaves: 0,
         },
         ..TrainParams::default()
     }
@@ -323,6 +324,7 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         min_leaf: 3,
         max_depth: 0,
         candidates: 2,
+        max_leaves: 0,
     }
     .check()
     .expect("valid");

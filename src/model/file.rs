@@ -230,8 +230,7 @@ impl Model {
             return Err(corrupt("the training record runs past the payload".into()));
         }
         let (info, policy) = payload[8..].split_at(info_len as usize);
-        let info: TrainingInfo =
-            serde_json::from_slice(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
+        let info = decode_record(info).map_err(|e| corrupt(format!("cannot decode the training record: {e}")))?;
         let kappa = info.params.cost_kappa;
         if (version == 3) != (kappa > 0.0) && kappa.is_finite() {
             return Err(corrupt(format!("format {version} with cost_kappa {kappa}")));
@@ -318,6 +317,17 @@ impl Model {
         }
         Ok(())
     }
+}
+
+/// The training record from its JSON. A record's settings that do not
+/// name a leaf cap are from a model without one (the cap's 0, which is left
+/// out when written), whatever the default of a new training.
+fn decode_record(json: &[u8]) -> serde_json::Result<TrainingInfo> {
+    let mut value: serde_json::Value = serde_json::from_slice(json)?;
+    if let Some(regressor) = value.pointer_mut("/params/regressor").and_then(|r| r.as_object_mut()) {
+        regressor.entry("max_leaves").or_insert(0.into());
+    }
+    serde_json::from_value(value)
 }
 
 /// A writer that hashes what passes through it (the payload's checksum)

@@ -185,7 +185,7 @@ fn the_shipped_model_reads_and_writes_back_its_own_bytes() {
         m.to_bytes().expect("encodes") == bytes,
         "the shipped model does not write back its bytes"
     );
-    assert_eq!(m.fingerprint().expect("fp"), "c6ebc63e887219f8");
+    assert_eq!(m.fingerprint().expect("fp"), "c2e3d6636a45cb00");
 }
 
 #[test]
@@ -225,4 +225,39 @@ fn the_fingerprint_hashes_the_encoded_policy_settings_and_data() {
         let expected = format!("{:016x}", fnv1a64(&bytes));
         assert_eq!(m.fingerprint().expect("fingerprints"), expected);
     }
+}
+
+#[test]
+fn a_record_without_a_leaf_cap_reads_as_a_model_without_one() {
+    use crate::params::ForestParams;
+    let with_cap = |max_leaves| {
+        model_of(TrainParams {
+            regressor: ForestParams {
+                max_leaves,
+                ..ForestParams::default()
+            },
+            ..TrainParams::default()
+        })
+    };
+    // The default cap is written and read back.
+    let capped = with_cap(4096);
+    let json = serde_json::to_string(&capped.info.params).expect("json");
+    assert!(json.contains(r#""max_leaves":4096"#), "{json}");
+    let back = Model::from_bytes(&capped.to_bytes().expect("encodes"), "m").expect("loads");
+    assert_eq!(back.info.params.regressor.max_leaves, 4096);
+    // No cap is left out of the record, as by every build before the cap,
+    // and a record without it is read as no cap, not as today's default:
+    // such a file keeps its bytes and its fingerprint.
+    let free = with_cap(0);
+    let json = serde_json::to_string(&free.info.params).expect("json");
+    assert!(!json.contains("max_leaves"), "{json}");
+    let bytes = free.to_bytes().expect("encodes");
+    let back = Model::from_bytes(&bytes, "m").expect("loads");
+    assert_eq!(back.info.params.regressor.max_leaves, 0);
+    assert_eq!(back.to_bytes().expect("encodes"), bytes);
+    assert_eq!(back.fingerprint().expect("fp"), free.fingerprint().expect("fp"));
+    assert_ne!(free.fingerprint().expect("fp"), capped.fingerprint().expect("fp"));
+    // A config file without the key takes the default cap.
+    let config: TrainParams = serde_json::from_str(r#"{"regressor": {"trees": 3}}"#).expect("config");
+    assert_eq!(config.regressor.max_leaves, 4096);
 }

@@ -18,6 +18,11 @@ pub enum RegressorKind {
 
 kebab_enum_str!(RegressorKind, Tree => "tree", ExtraTrees => "extra-trees");
 
+/// The default cap on leaves per tree: a batch of up to 20,480 rows per
+/// forest (with the default min leaf of 5) grows the same trees as without
+/// a cap; a million-row one stays tens of megabytes instead of hundreds.
+pub const DEFAULT_MAX_LEAVES: usize = 4096;
+
 /// Settings of a tree ensemble, as a user gives them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -31,6 +36,20 @@ pub struct ForestParams {
     pub max_depth: usize,
     /// Candidate splits per node for extra-trees (0 = one per feature).
     pub candidates: usize,
+    /// Leaves per tree at most (0 = no cap). A tree that would grow more is
+    /// grown best first: the split that lowers the error most is made
+    /// next, so the leaves go where the targets change and a flat region
+    /// stays one leaf. Bounds a model's size, its load time and the time of
+    /// a walk down a tree whatever the batch's size; a tree on fewer than
+    /// `max_leaves x min_leaf` rows is the same with or without it.
+    /// Left out of a model's record when 0, which a record without it
+    /// means: models trained before the cap keep their fingerprints.
+    #[serde(skip_serializing_if = "is_uncapped")]
+    pub max_leaves: usize,
+}
+
+fn is_uncapped(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for ForestParams {
@@ -41,6 +60,7 @@ impl Default for ForestParams {
             min_leaf: 5,
             max_depth: 0,
             candidates: 0,
+            max_leaves: DEFAULT_MAX_LEAVES,
         }
     }
 }

@@ -26,6 +26,12 @@ pub struct Forest {
     trees: Vec<Tree>,
 }
 
+/// A tree grows on a copy of its rows (inputs and targets) when they take
+/// at most this: each of the trees growing at once holds one. At the
+/// default settings that is every Q-function up to about 700,000 rows of
+/// its action and π/b up to about 250,000 states.
+pub(crate) const COPY_BYTES: usize = 256 << 20;
+
 /// Rows per parallel prediction task: large enough to amortise scheduling.
 const PREDICT_CHUNK: usize = 512;
 
@@ -47,6 +53,8 @@ impl ValidForestParams {
             weights: &weights,
             min_leaf: p.min_leaf,
             max_depth: p.max_depth,
+            max_leaves: p.max_leaves,
+            copy_bytes: COPY_BYTES,
             splitter: match p.kind {
                 RegressorKind::Tree => Splitter::Best,
                 RegressorKind::ExtraTrees => Splitter::Random {

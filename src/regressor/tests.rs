@@ -8,6 +8,7 @@ fn tree_params(min_leaf: usize) -> ValidForestParams {
         min_leaf,
         max_depth: 0,
         candidates: 0,
+        max_leaves: 0,
     }
     .check()
     .expect("valid")
@@ -70,6 +71,7 @@ fn extra(trees: usize) -> ValidForestParams {
         min_leaf: 2,
         max_depth: 0,
         candidates: 0,
+        max_leaves: 0,
     }
     .check()
     .expect("valid")
@@ -152,6 +154,7 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         min_leaf: 2,
         max_depth: 0,
         candidates: 3,
+        max_leaves: 0,
     }
     .check()
     .expect("valid");
@@ -180,6 +183,7 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         min_leaf: 2,
         max_depth: 2,
         candidates: 1,
+        max_leaves: 0,
     }
     .check()
     .expect("valid")
@@ -222,4 +226,107 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         }
     }
     assert!(spread_seen, "the trees agree everywhere: the test shows nothing");
+}
+
+fn capped(kind: RegressorKind, trees: usize, min_leaf: usize, max_leaves: usize) -> ValidForestParams {
+    ForestParams {
+        kind,
+        trees,
+        min_leaf,
+        max_depth: 0,
+        candidates: 0,
+        max_leaves,
+    }
+    .check()
+    .expect("valid")
+}
+
+fn leaves(f: &Forest) -> Vec<usize> {
+    f.trees()
+        .iter()
+        .map(|t| t.leaf_values().len() / f.n_outputs())
+        .collect()
+}
+
+#[test]
+fn a_leaf_cap_splits_where_the_error_falls_most_first() {
+    // y = 0, 0, 1, 1, 10, 10, 20, 20 at x = 0..8. The root splits at 3.5
+    // (means 0.5 and 15). Splitting the left half removes an error of 1
+    // (four squares of 0.5), the right half one of 100 (four of 5): with
+    // three leaves the right half is split and the left one stays whole,
+    // though a depth-first growth would reach it first.
+    let x: Vec<f64> = (0..8).map(f64::from).collect();
+    let y = [0.0, 0.0, 1.0, 1.0, 10.0, 10.0, 20.0, 20.0];
+    let f = capped(RegressorKind::Tree, 1, 1, 3).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(leaves(&f), vec![3]);
+    assert_eq!(predict(&f, &x), vec![0.5, 0.5, 0.5, 0.5, 10.0, 10.0, 20.0, 20.0]);
+    // Two leaves: the root's split alone.
+    let f = capped(RegressorKind::Tree, 1, 1, 2).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(predict(&f, &x), vec![0.5, 0.5, 0.5, 0.5, 15.0, 15.0, 15.0, 15.0]);
+    // One leaf: the mean, 7.75.
+    let f = capped(RegressorKind::Tree, 1, 1, 1).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(predict(&f, &[3.0]), vec![7.75]);
+    // Four leaves or more: every step, as without a cap.
+    let f = capped(RegressorKind::Tree, 1, 1, 4).fit(Rows::new(&x, 1), Rows::new(&y, 1), 0);
+    assert_eq!(predict(&f, &x), y.to_vec());
+}
+
+#[test]
+fn a_leaf_cap_bounds_every_tree_and_changes_nothing_where_it_cannot_bind() {
+    let (x, y) = smooth_problem(3000, 5);
+    let (x, y) = (Rows::new(&x, 2), Rows::new(&y, 2));
+    let free = capped(RegressorKind::ExtraTrees, 6, 2, 0).fit(x, y, 4);
+    assert!(leaves(&free).iter().all(|&l| l > 300), "{:?}", leaves(&free));
+    let small = capped(RegressorKind::ExtraTrees, 6, 2, 100).fit(x, y, 4);
+    assert!(leaves(&small).iter().all(|&l| l == 100), "{:?}", leaves(&small));
+    // A capped forest still learns the function, less finely.
+    let (xt, yt) = smooth_problem(500, 6);
+    let mse = |f: &Forest| {
+        let p = predict(f, &xt);
+        p.iter().zip(&yt).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / p.len() as f64
+    };
+    assert!(
+        mse(&small) < 0.01 && mse(&small) > mse(&free),
+        "{} {}",
+        mse(&small),
+        mse(&free)
+    );
+    // 3,000 rows with leaves of at least 2 hold at most 1,500 leaves: a cap
+    // of 1,500 cannot bind, and the forest is the uncapped one, bit for bit.
+    assert_eq!(capped(RegressorKind::ExtraTrees, 6, 2, 1500).fit(x, y, 4), free);
+}
+
+#[test]
+fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
+    use super::tree::{FitInput, Splitter};
+    let (x, y) = smooth_problem(2000, 8);
+    let weights = [1.0, 2.0];
+    for (splitter, max_leaves) in [
+        (Splitter::Random { candidates: 2 }, 0),
+        (Splitter::Random { candidates: 2 }, 40),
+        (Splitter::Best, 0),
+        (Splitter::Best, 40),
+    ] {
+        let fit = |copy_bytes| {
+            let input = FitInput {
+                x: Rows::new(&x, 2),
+                y: Rows::new(&y, 2),
+                weights: &weights,
+                min_leaf: 3,
+                max_depth: 0,
+                splitter,
+                max_leaves,
+                copy_bytes,
+            };
+            Tree::fit(&input, &mut Rng::new(5))
+        };
+        // 2,000 rows of 4 values: 64,000 bytes.
+        let (indexed, copied) = (fit(63_999), fit(64_000));
+        assert!(
+            indexed.node_count() > 20,
+            "{splitter:?}: a tree of {} nodes",
+            indexed.node_count()
+        );
+        assert_eq!(indexed, copied, "{splitter:?}, max leaves {max_leaves}");
+    }
 }

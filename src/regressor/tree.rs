@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use std::ops::Range;
+
 use super::Rows;
 use crate::rng::Rng;
 
@@ -47,11 +49,19 @@ pub(crate) struct FitInput<'a> {
     pub min_leaf: usize,
     pub max_depth: usize,
     pub splitter: Splitter,
+    /// Leaves per tree at most, 0 for no cap.
+    pub max_leaves: usize,
+    /// A tree whose rows (inputs and targets) take at most this many bytes
+    /// grows on a copy of them kept in node order ([`Copied`]).
+    pub copy_bytes: usize,
 }
 
 struct Split {
     feature: usize,
     threshold: f64,
+    /// The children's score while splits are compared; once chosen (by
+    /// `find_split`), how much the split lowers the node's weighted
+    /// squared error.
     gain: f64,
     /// Output sums of the rows going left.
     left: Vec<f64>,
@@ -75,68 +85,22 @@ impl Tree {
     pub(crate) fn fit(input: &FitInput<'_>, rng: &mut Rng) -> Tree {
         let n = input.x.len();
         let (d, m) = (input.x.cols, input.y.cols);
-        let mut tree = Tree {
-            nodes: vec![Node {
-                feature: LEAF,
-                threshold: 0.0,
-                left: 0,
-                right: 0,
-            }],
-            values: Vec::new(),
-        };
-        let mut idx: Vec<u32> = (0..n as u32).collect();
-        let mut scratch = Scratch {
-            candidates: Vec::new(),
-            left: Vec::new(),
-            n_left: Vec::new(),
-            lo: vec![0.0; d],
-            hi: vec![0.0; d],
-            order: Vec::with_capacity(n),
-            features: (0..d).collect(),
-        };
-        // Depth-first with an explicit stack of (node, lo, hi, depth); the
-        // output sums of each pending node sit on `sums`, in the same order,
-        // handed down from the parent's split so no node re-sums its rows.
-        let mut stack = vec![(0usize, 0usize, n, 0usize)];
-        let mut sums = vec![0.0; m];
-        for &r in &idx {
-            sums.iter_mut().zip(input.y.row(r as usize)).for_each(|(o, v)| *o += v);
-        }
-        while let Some((node, lo, hi, depth)) = stack.pop() {
-            let sum: Vec<f64> = sums.split_off(sums.len() - m);
-            let rows = &mut idx[lo..hi];
-            let split = if hi - lo >= 2 * input.min_leaf && (input.max_depth == 0 || depth < input.max_depth) {
-                find_split(input, rows, &sum, rng, &mut scratch)
-            } else {
-                None
+        if n.saturating_mul(d + m).saturating_mul(8) <= input.copy_bytes {
+            let rows = Copied {
+                x: input.x.data.to_vec(),
+                y: input.y.data.to_vec(),
+                d,
+                m,
             };
-            match split {
-                Some(s) => {
-                    let mid = lo + partition(input.x, rows, s.feature, s.threshold);
-                    let left = tree.nodes.len();
-                    let blank = tree.nodes[node];
-                    tree.nodes.push(blank);
-                    tree.nodes.push(blank);
-                    tree.nodes[node] = Node {
-                        feature: s.feature as u32,
-                        threshold: s.threshold,
-                        left: left as u32,
-                        right: left as u32 + 1,
-                    };
-                    stack.push((left + 1, mid, hi, depth + 1));
-                    sums.extend(sum.iter().zip(&s.left).map(|(t, l)| t - l));
-                    stack.push((left, lo, mid, depth + 1));
-                    sums.extend_from_slice(&s.left);
-                }
-                None => {
-                    let offset = tree.values.len();
-                    let inv = 1.0 / (hi - lo) as f64;
-                    tree.values.extend(sum.iter().map(|v| (v * inv) as f32));
-                    tree.nodes[node].left = offset as u32;
-                }
-            }
+            Growth::new(input, rows).grow(rng)
+        } else {
+            let rows = Indexed {
+                x: input.x,
+                y: input.y,
+                idx: (0..n as u32).collect(),
+            };
+            Growth::new(input, rows).grow(rng)
         }
-        tree
     }
 
     /// Adds this tree's outputs for row `x` to `out` (`out.len() == n_outputs`).
@@ -240,6 +204,287 @@ impl Tree {
     }
 }
 
+/// Where a growing tree reads its rows: position `i` is a row of the node
+/// whose range holds `i`; a split moves its left rows before its right ones.
+trait Layout {
+    fn len(&self) -> usize;
+    /// Inputs of the row at position `i`.
+    fn x(&self, i: usize) -> &[f64];
+    /// Targets of the row at position `i`.
+    fn y(&self, i: usize) -> &[f64];
+    fn swap(&mut self, i: usize, j: usize);
+}
+
+/// The fit's rows read through row indices, which splits permute: no
+/// copy, but each row is a scattered read.
+struct Indexed<'a> {
+    x: Rows<'a>,
+    y: Rows<'a>,
+    idx: Vec<u32>,
+}
+
+impl Layout for Indexed<'_> {
+    fn len(&self) -> usize {
+        self.idx.len()
+    }
+
+    #[inline]
+    fn x(&self, i: usize) -> &[f64] {
+        self.x.row(self.idx[i] as usize)
+    }
+
+    #[inline]
+    fn y(&self, i: usize) -> &[f64] {
+        self.y.row(self.idx[i] as usize)
+    }
+
+    #[inline]
+    fn swap(&mut self, i: usize, j: usize) {
+        self.idx.swap(i, j);
+    }
+}
+
+/// A copy of the rows that splits permute in place: a node's rows are
+/// contiguous in memory, so the split scores read them as a stream (they
+/// waited on scattered reads of the targets for most of a large fit).
+/// The rows sit in the order [`Indexed`] would read them, so a tree is the
+/// same bit for bit either way.
+struct Copied {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    d: usize,
+    m: usize,
+}
+
+impl Layout for Copied {
+    fn len(&self) -> usize {
+        self.y.len() / self.m
+    }
+
+    #[inline]
+    fn x(&self, i: usize) -> &[f64] {
+        &self.x[i * self.d..(i + 1) * self.d]
+    }
+
+    #[inline]
+    fn y(&self, i: usize) -> &[f64] {
+        &self.y[i * self.m..(i + 1) * self.m]
+    }
+
+    #[inline]
+    fn swap(&mut self, i: usize, j: usize) {
+        if i != j {
+            swap_rows(&mut self.x, self.d, i, j);
+            swap_rows(&mut self.y, self.m, i, j);
+        }
+    }
+}
+
+/// Swaps rows `i` and `j` (`i != j`) of a row-major matrix of `width` columns.
+#[inline]
+fn swap_rows(data: &mut [f64], width: usize, i: usize, j: usize) {
+    let (a, b) = (i.min(j), i.max(j));
+    let (head, tail) = data.split_at_mut(b * width);
+    head[a * width..(a + 1) * width].swap_with_slice(&mut tail[..width]);
+}
+
+/// A tree being grown: its nodes so far, its rows (each node's a
+/// contiguous range of positions) and the split search's buffers.
+struct Growth<'a, 'b, L> {
+    input: &'b FitInput<'a>,
+    tree: Tree,
+    rows: L,
+    scratch: Scratch,
+}
+
+/// A node of a best-first growth waiting for its split: its rows
+/// `lo..hi`, depth, output sums and best split.
+struct Open {
+    node: usize,
+    lo: usize,
+    hi: usize,
+    depth: usize,
+    sum: Vec<f64>,
+    split: Split,
+}
+
+/// Orders the open nodes by gain, then the older node first: a total,
+/// deterministic order.
+struct ByGain(Open);
+
+impl PartialEq for ByGain {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other).is_eq()
+    }
+}
+
+impl Eq for ByGain {}
+
+impl PartialOrd for ByGain {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for ByGain {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0
+            .split
+            .gain
+            .total_cmp(&other.0.split.gain)
+            .then(other.0.node.cmp(&self.0.node))
+    }
+}
+
+impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
+    fn new(input: &'b FitInput<'a>, rows: L) -> Self {
+        let d = input.x.cols;
+        Growth {
+            input,
+            tree: Tree {
+                nodes: vec![Node {
+                    feature: LEAF,
+                    threshold: 0.0,
+                    left: 0,
+                    right: 0,
+                }],
+                values: Vec::new(),
+            },
+            scratch: Scratch {
+                candidates: Vec::new(),
+                left: Vec::new(),
+                n_left: Vec::new(),
+                lo: vec![0.0; d],
+                hi: vec![0.0; d],
+                order: Vec::with_capacity(rows.len()),
+                features: (0..d).collect(),
+            },
+            rows,
+        }
+    }
+
+    /// Grows the tree on every row.
+    fn grow(mut self, rng: &mut Rng) -> Tree {
+        let (n, m) = (self.rows.len(), self.input.y.cols);
+        let mut sum = vec![0.0; m];
+        for i in 0..n {
+            sum.iter_mut().zip(self.rows.y(i)).for_each(|(o, v)| *o += v);
+        }
+        // Leaves of at least `min_leaf` rows: at most n / min_leaf of them,
+        // so a cap above that never binds and the tree grows depth first.
+        let max_leaves = self.input.max_leaves;
+        if max_leaves > 0 && n / self.input.min_leaf.max(1) > max_leaves {
+            self.best_first(sum, rng);
+        } else {
+            self.depth_first(sum, rng);
+        }
+        self.tree
+    }
+
+    /// The best split of the node with rows `lo..hi`, if it may and should split.
+    fn split_of(&mut self, lo: usize, hi: usize, depth: usize, sum: &[f64], rng: &mut Rng) -> Option<Split> {
+        let input = self.input;
+        if hi - lo >= 2 * input.min_leaf && (input.max_depth == 0 || depth < input.max_depth) {
+            find_split(input, &self.rows, lo..hi, sum, rng, &mut self.scratch)
+        } else {
+            None
+        }
+    }
+
+    /// Turns `node` into an inner node with `split`: partitions its rows and
+    /// appends its two children. Returns (left child, the rows' middle).
+    fn apply(&mut self, node: usize, lo: usize, hi: usize, split: &Split) -> (usize, usize) {
+        let mid = partition(&mut self.rows, lo..hi, split.feature, split.threshold);
+        let left = self.tree.nodes.len();
+        let blank = self.tree.nodes[node];
+        self.tree.nodes.push(blank);
+        self.tree.nodes.push(blank);
+        self.tree.nodes[node] = Node {
+            feature: split.feature as u32,
+            threshold: split.threshold,
+            left: left as u32,
+            right: left as u32 + 1,
+        };
+        (left, mid)
+    }
+
+    /// Makes `node` a leaf holding the mean of its `rows` rows.
+    fn leaf(&mut self, node: usize, sum: &[f64], rows: usize) {
+        let offset = self.tree.values.len();
+        let inv = 1.0 / rows as f64;
+        self.tree.values.extend(sum.iter().map(|v| (v * inv) as f32));
+        self.tree.nodes[node].left = offset as u32;
+    }
+
+    /// Splits every node that can, depth first, left before right.
+    fn depth_first(&mut self, sum: Vec<f64>, rng: &mut Rng) {
+        let m = sum.len();
+        // An explicit stack of (node, lo, hi, depth); the output sums of each
+        // pending node sit on `sums`, in the same order, handed down from the
+        // parent's split so no node re-sums its rows.
+        let mut stack = vec![(0usize, 0usize, self.rows.len(), 0usize)];
+        let mut sums = sum;
+        while let Some((node, lo, hi, depth)) = stack.pop() {
+            let sum: Vec<f64> = sums.split_off(sums.len() - m);
+            match self.split_of(lo, hi, depth, &sum, rng) {
+                Some(s) => {
+                    let (left, mid) = self.apply(node, lo, hi, &s);
+                    stack.push((left + 1, mid, hi, depth + 1));
+                    sums.extend(sum.iter().zip(&s.left).map(|(t, l)| t - l));
+                    stack.push((left, lo, mid, depth + 1));
+                    sums.extend_from_slice(&s.left);
+                }
+                None => self.leaf(node, &sum, hi - lo),
+            }
+        }
+    }
+
+    /// Splits, among the nodes that can, the one whose split lowers the
+    /// error most, until the tree has `max_leaves` leaves.
+    fn best_first(&mut self, sum: Vec<f64>, rng: &mut Rng) {
+        let mut open = std::collections::BinaryHeap::new();
+        let mut leaves = 1;
+        let n = self.rows.len();
+        self.consider(0, 0, n, 0, sum, rng, &mut open);
+        while leaves < self.input.max_leaves {
+            let Some(ByGain(o)) = open.pop() else { break };
+            let (left, mid) = self.apply(o.node, o.lo, o.hi, &o.split);
+            leaves += 1;
+            let right_sum: Vec<f64> = o.sum.iter().zip(&o.split.left).map(|(t, l)| t - l).collect();
+            self.consider(left, o.lo, mid, o.depth + 1, o.split.left, rng, &mut open);
+            self.consider(left + 1, mid, o.hi, o.depth + 1, right_sum, rng, &mut open);
+        }
+        for ByGain(o) in open.into_sorted_vec() {
+            self.leaf(o.node, &o.sum, o.hi - o.lo);
+        }
+    }
+
+    /// A new node of a best-first growth: open if it has a split, else a leaf.
+    #[allow(clippy::too_many_arguments)]
+    fn consider(
+        &mut self,
+        node: usize,
+        lo: usize,
+        hi: usize,
+        depth: usize,
+        sum: Vec<f64>,
+        rng: &mut Rng,
+        open: &mut std::collections::BinaryHeap<ByGain>,
+    ) {
+        match self.split_of(lo, hi, depth, &sum, rng) {
+            Some(split) => open.push(ByGain(Open {
+                node,
+                lo,
+                hi,
+                depth,
+                sum,
+                split,
+            })),
+            None => self.leaf(node, &sum, hi - lo),
+        }
+    }
+}
+
 /// Variance reduction (times n) of a split, up to the constant parent term.
 #[inline]
 fn score(weights: &[f64], left: &[f64], sum: &[f64], n_left: usize, n: usize) -> f64 {
@@ -252,28 +497,42 @@ fn score(weights: &[f64], left: &[f64], sum: &[f64], n_left: usize, n: usize) ->
     s
 }
 
-fn find_split(input: &FitInput<'_>, rows: &[u32], sum: &[f64], rng: &mut Rng, s: &mut Scratch) -> Option<Split> {
-    let n = rows.len() as f64;
+fn find_split<L: Layout>(
+    input: &FitInput<'_>,
+    rows: &L,
+    range: Range<usize>,
+    sum: &[f64],
+    rng: &mut Rng,
+    s: &mut Scratch,
+) -> Option<Split> {
+    let n = range.len() as f64;
     let parent: f64 = (0..sum.len()).map(|j| input.weights[j] * sum[j] * sum[j] / n).sum();
     let best = match input.splitter {
-        Splitter::Best => best_exact(input, rows, sum, s),
-        Splitter::Random { candidates } => best_random(input, rows, sum, rng, s, candidates),
+        Splitter::Best => best_exact(input, rows, range, sum, s),
+        Splitter::Random { candidates } => best_random(input, rows, range, sum, rng, s, candidates),
     }?;
     // A split must reduce the error by more than rounding noise; a pure node
     // (all targets equal) gains nothing and becomes a leaf here.
     let tol = 1e-12 * (1.0 + parent.abs());
-    (best.gain - parent > tol).then_some(best)
+    let gain = best.gain - parent;
+    (gain > tol).then_some(Split { gain, ..best })
 }
 
-fn best_exact(input: &FitInput<'_>, rows: &[u32], sum: &[f64], s: &mut Scratch) -> Option<Split> {
-    let n = rows.len();
+fn best_exact<L: Layout>(
+    input: &FitInput<'_>,
+    rows: &L,
+    range: Range<usize>,
+    sum: &[f64],
+    s: &mut Scratch,
+) -> Option<Split> {
+    let n = range.len();
     let m = sum.len();
     let min_leaf = input.min_leaf;
     let mut best: Option<Split> = None;
     let mut left = vec![0.0; m];
     for f in 0..input.x.cols {
         s.order.clear();
-        s.order.extend(rows.iter().map(|&r| (input.x.row(r as usize)[f], r)));
+        s.order.extend(range.clone().map(|i| (rows.x(i)[f], i as u32)));
         s.order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         if s.order[0].0 == s.order[n - 1].0 {
             continue;
@@ -281,7 +540,7 @@ fn best_exact(input: &FitInput<'_>, rows: &[u32], sum: &[f64], s: &mut Scratch) 
         left.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..n - 1 {
             let (xv, r) = s.order[i];
-            left.iter_mut().zip(input.y.row(r as usize)).for_each(|(o, v)| *o += v);
+            left.iter_mut().zip(rows.y(r as usize)).for_each(|(o, v)| *o += v);
             let n_left = i + 1;
             let next = s.order[i + 1].0;
             if n_left < min_leaf || n - n_left < min_leaf || xv == next {
@@ -308,9 +567,10 @@ fn best_exact(input: &FitInput<'_>, rows: &[u32], sum: &[f64], s: &mut Scratch) 
 /// Extra-trees: draw the candidate splits (a uniform threshold in the node's
 /// range of a random non-constant feature, one per feature by default), then
 /// score them all in a single pass over the node's rows.
-fn best_random(
+fn best_random<L: Layout>(
     input: &FitInput<'_>,
-    rows: &[u32],
+    rows: &L,
+    range: Range<usize>,
     sum: &[f64],
     rng: &mut Rng,
     s: &mut Scratch,
@@ -320,8 +580,8 @@ fn best_random(
     let m = sum.len();
     s.lo.iter_mut().for_each(|v| *v = f64::INFINITY);
     s.hi.iter_mut().for_each(|v| *v = f64::NEG_INFINITY);
-    for &r in rows {
-        for (f, &v) in input.x.row(r as usize).iter().enumerate() {
+    for i in range.clone() {
+        for (f, &v) in rows.x(i).iter().enumerate() {
             s.lo[f] = s.lo[f].min(v);
             s.hi[f] = s.hi[f].max(v);
         }
@@ -347,9 +607,8 @@ fn best_random(
     s.left.resize(k * m, 0.0);
     s.n_left.clear();
     s.n_left.resize(k, 0);
-    for &r in rows {
-        let x = input.x.row(r as usize);
-        let y = input.y.row(r as usize);
+    for i in range.clone() {
+        let (x, y) = (rows.x(i), rows.y(i));
         for (c, &(f, t)) in s.candidates.iter().enumerate() {
             if x[f] <= t {
                 s.n_left[c] += 1;
@@ -357,7 +616,7 @@ fn best_random(
             }
         }
     }
-    let n = rows.len();
+    let n = range.len();
     let mut best: Option<(usize, f64)> = None;
     for c in 0..k {
         let nl = s.n_left[c];
@@ -377,11 +636,12 @@ fn best_random(
     })
 }
 
-/// Moves the rows going left to the front; returns how many there are.
-fn partition(x: Rows<'_>, rows: &mut [u32], feature: usize, threshold: f64) -> usize {
-    let mut mid = 0;
-    for i in 0..rows.len() {
-        if x.row(rows[i] as usize)[feature] <= threshold {
+/// Moves the rows of `range` going left to its front; returns the position
+/// of the first going right.
+fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, threshold: f64) -> usize {
+    let mut mid = range.start;
+    for i in range {
+        if rows.x(i)[feature] <= threshold {
             rows.swap(i, mid);
             mid += 1;
         }
