@@ -494,6 +494,11 @@ fn distractors_widen_the_state_with_features_that_change_nothing() {
     assert!(text.contains("\"distractors\": 18"), "{text}");
     assert_eq!(World::from_json_str(&text, "t").unwrap(), wide);
     assert!(!plain.to_json_pretty().contains("distractors"));
+    let integral = text.replace("\"distractors\": 18", "\"distractors\": 18.0");
+    assert_eq!(World::from_json_str(&integral, "t").unwrap().distractors, 18);
+    let half = text.replace("\"distractors\": 18", "\"distractors\": 1.5");
+    let e = World::from_json_str(&half, "t").unwrap_err().to_string();
+    assert!(e.contains("distractors"), "{e}");
     let too_many = World {
         distractors: 1001,
         ..plain

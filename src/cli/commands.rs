@@ -10,7 +10,7 @@ use super::args::{
 use super::load_world;
 use super::progress::TrainProgress;
 use crate::dataset::{read_csv, write_csv};
-use crate::env::{World, default_hole_count, generate};
+use crate::env::{Env, World, default_hole_count, generate};
 use crate::eval::{BudgetResult, Series, SvgPlot, evaluate};
 use crate::model::Model;
 use crate::params::{Algorithm, TrainParams};
@@ -249,11 +249,13 @@ fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
 fn eval_cmd(a: EvalArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
     let world = load_world(a.world.as_deref())?;
-    if model.policy.state_dim() != 2 || model.policy.n_actions() != 3 {
+    if model.policy.state_dim() != world.state_dim() || model.policy.n_actions() != world.n_actions() {
         bail!(
-            "the model has {} state values and {} actions; the 2-D world has 2 and 3",
+            "the model has {} state values and {} actions; the world has {} and {}",
             model.policy.state_dim(),
-            model.policy.n_actions()
+            model.policy.n_actions(),
+            world.state_dim(),
+            world.n_actions()
         );
     }
     if a.episodes == 0 {

@@ -70,7 +70,7 @@ pub struct World {
     /// [0, N - 1], drawn afresh by every move (and by a batch's state
     /// draws), half-way at the start. A policy must learn to ignore them:
     /// states are `2 + distractors` wide. 0 (the default) is the 2-D world.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_zero", deserialize_with = "de_distractors")]
     pub distractors: usize,
 }
 
@@ -326,6 +326,10 @@ fn de_size<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
 
 fn de_horizon<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
     de_count(d, "horizon", 1)
+}
+
+fn de_distractors<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    de_count(d, "distractors", 0)
 }
 
 /// Reads a count with a message naming the field: serde's own message for a

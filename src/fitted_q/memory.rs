@@ -13,7 +13,7 @@ use super::bftq::CHUNK_STATES;
 use super::iterate::CHUNK_ROWS;
 use crate::dataset::Batch;
 use crate::params::{Algorithm, BudgetMode, ValidTrainParams};
-use crate::regressor::COPY_BYTES;
+use crate::regressor::{COPY_BYTES, COPY_MIN_BYTES};
 
 /// Rows per leaf of a fitted tree, per unit of `min_leaf`: 1.9 on the
 /// Q-functions and 2.2 on π and b of the default model (`bftq inspect`'s
@@ -78,15 +78,23 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     // The batch as read, and its rows grouped by action.
     let data = n * (2.0 * d * f64s + 3.0 * f64s + 1.0) + n * (d * f64s + f64s);
     let targets = n * 2.0 * k * f64s;
-    // Per tree growing: its row indices, or the copy of its rows when small
-    // enough (`COPY_BYTES`).
+    // Per tree growing: its row indices, or the copy of its rows when their
+    // size is in the copied range (`COPY_MIN_BYTES..=COPY_BYTES`).
     let inputs = match p.budget_mode {
         BudgetMode::Axis => d,
         BudgetMode::Feature => d + 1.0,
     };
+    // A tree grown best first also holds its open nodes' two sums each.
     let growing = |rows: f64, outputs: f64| {
         let copy = rows * (inputs + outputs) * f64s;
-        threads * if copy <= COPY_BYTES as f64 { copy } else { rows * 4.0 }
+        let copied = (COPY_MIN_BYTES as f64..=COPY_BYTES as f64).contains(&copy);
+        let rows_held = if copied { copy } else { rows * 4.0 };
+        let open = if rows / p.regressor.min_leaf.max(1) as f64 > cap {
+            cap * 2.0 * outputs * f64s
+        } else {
+            0.0
+        };
+        threads * (rows_held + open)
     };
     // The Q-values of a chunk of next states (twice, and the two folds',
     // when cross-fitting), and of a chunk of states with their π/b targets.

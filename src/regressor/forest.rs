@@ -27,10 +27,16 @@ pub struct Forest {
 }
 
 /// A tree grows on a copy of its rows (inputs and targets) when they take
-/// at most this: each of the trees growing at once holds one. At the
-/// default settings that is every Q-function up to about 700,000 rows of
-/// its action and π/b up to about 250,000 states.
+/// from [`COPY_MIN_BYTES`] to this: each of the trees growing at once holds
+/// one. At the default settings, a Q-function of 100,000 to 700,000 rows of
+/// its action and π/b of 35,000 to 250,000 states.
 pub(crate) const COPY_BYTES: usize = 256 << 20;
+
+/// Rows smaller than this are read through their indices: they stay in the
+/// caches, where moving whole rows at each split costs more than the
+/// scattered reads it saves (15,000 transitions with 30 trees trained 20%
+/// slower on copies).
+pub(crate) const COPY_MIN_BYTES: usize = 32 << 20;
 
 /// Rows per parallel prediction task: large enough to amortise scheduling.
 const PREDICT_CHUNK: usize = 512;
@@ -54,7 +60,7 @@ impl ValidForestParams {
             min_leaf: p.min_leaf,
             max_depth: p.max_depth,
             max_leaves: p.max_leaves,
-            copy_bytes: COPY_BYTES,
+            copy_bytes: COPY_MIN_BYTES..=COPY_BYTES,
             splitter: match p.kind {
                 RegressorKind::Tree => Splitter::Best,
                 RegressorKind::ExtraTrees => Splitter::Random {

@@ -10,7 +10,7 @@ mod forest;
 mod tree;
 
 pub use crate::params::{ForestParams, RegressorKind, ValidForestParams};
-pub(crate) use forest::COPY_BYTES;
+pub(crate) use forest::{COPY_BYTES, COPY_MIN_BYTES};
 pub use forest::{Forest, Regressor};
 pub use tree::Tree;
 

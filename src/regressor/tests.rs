@@ -307,7 +307,7 @@ fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
         (Splitter::Best, 0),
         (Splitter::Best, 40),
     ] {
-        let fit = |copy_bytes| {
+        let fit = |most: usize| {
             let input = FitInput {
                 x: Rows::new(&x, 2),
                 y: Rows::new(&y, 2),
@@ -316,7 +316,7 @@ fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
                 max_depth: 0,
                 splitter,
                 max_leaves,
-                copy_bytes,
+                copy_bytes: 0..=most,
             };
             Tree::fit(&input, &mut Rng::new(5))
         };

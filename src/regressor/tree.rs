@@ -51,9 +51,9 @@ pub(crate) struct FitInput<'a> {
     pub splitter: Splitter,
     /// Leaves per tree at most, 0 for no cap.
     pub max_leaves: usize,
-    /// A tree whose rows (inputs and targets) take at most this many bytes
-    /// grows on a copy of them kept in node order ([`Copied`]).
-    pub copy_bytes: usize,
+    /// A tree whose rows (inputs and targets) take a number of bytes in
+    /// this range grows on a copy of them kept in node order ([`Copied`]).
+    pub copy_bytes: std::ops::RangeInclusive<usize>,
 }
 
 struct Split {
@@ -85,10 +85,11 @@ impl Tree {
     pub(crate) fn fit(input: &FitInput<'_>, rng: &mut Rng) -> Tree {
         let n = input.x.len();
         let (d, m) = (input.x.cols, input.y.cols);
-        if n.saturating_mul(d + m).saturating_mul(8) <= input.copy_bytes {
+        if input.copy_bytes.contains(&n.saturating_mul(d + m).saturating_mul(8)) {
             let rows = Copied {
                 x: input.x.data.to_vec(),
                 y: input.y.data.to_vec(),
+                n,
                 d,
                 m,
             };
@@ -252,13 +253,14 @@ impl Layout for Indexed<'_> {
 struct Copied {
     x: Vec<f64>,
     y: Vec<f64>,
+    n: usize,
     d: usize,
     m: usize,
 }
 
 impl Layout for Copied {
     fn len(&self) -> usize {
-        self.y.len() / self.m
+        self.n
     }
 
     #[inline]
@@ -371,9 +373,14 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
             sum.iter_mut().zip(self.rows.y(i)).for_each(|(o, v)| *o += v);
         }
         // Leaves of at least `min_leaf` rows: at most n / min_leaf of them,
-        // so a cap above that never binds and the tree grows depth first.
-        let max_leaves = self.input.max_leaves;
-        if max_leaves > 0 && n / self.input.min_leaf.max(1) > max_leaves {
+        // and at most 2^max_depth; a cap above either never binds, and the
+        // tree grows depth first.
+        let (max_leaves, max_depth) = (self.input.max_leaves, self.input.max_depth);
+        let depth_bound = (max_depth > 0 && max_depth < usize::BITS as usize).then(|| 1usize << max_depth);
+        let most = depth_bound.map_or(n / self.input.min_leaf.max(1), |b| {
+            b.min(n / self.input.min_leaf.max(1))
+        });
+        if max_leaves > 0 && most > max_leaves {
             self.best_first(sum, rng);
         } else {
             self.depth_first(sum, rng);
@@ -384,7 +391,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
     /// The best split of the node with rows `lo..hi`, if it may and should split.
     fn split_of(&mut self, lo: usize, hi: usize, depth: usize, sum: &[f64], rng: &mut Rng) -> Option<Split> {
         let input = self.input;
-        if hi - lo >= 2 * input.min_leaf && (input.max_depth == 0 || depth < input.max_depth) {
+        if hi - lo >= input.min_leaf.saturating_mul(2) && (input.max_depth == 0 || depth < input.max_depth) {
             find_split(input, &self.rows, lo..hi, sum, rng, &mut self.scratch)
         } else {
             None
