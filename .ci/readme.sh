@@ -114,8 +114,8 @@ python3 - "$work/results/suite/points.json" <<'PY'
 import json, sys
 report = json.load(open(sys.argv[1]))
 rows = report["rows"]
-assert len(rows) == 4 * 3, f"{len(rows)} rows"
-assert {r["method"] for r in rows} == {"bftq-fitted", "bftq-hull", "bftq-floors", "ftq"}
+assert len(rows) == 5 * 3, f"{len(rows)} rows"
+assert {r["method"] for r in rows} == {"bftq-fitted", "bftq-hull", "bftq-floors", "ftq", "lagrange"}
 assert all(len(r["per_world"]) == 2 for r in rows)
 assert len(report["optimum"]) == 2
 opt = report["optimum"]
@@ -127,6 +127,8 @@ for r in rows:
     assert abs(r["overspend_mean"] - (sum(costs) / 2 - r["budget"])) < 1e-9, r
     assert abs(r["overspend_worst"] - (max(costs) - r["budget"])) < 1e-9, r
     assert abs(r["gap_at_budget"] - gap) < 1e-9, r
+    over = sum(w["cost_mean"] - r["budget"] > w["cost_ci95"] for w in r["per_world"])
+    assert r["worlds_over_budget"] == over, r
     # A zero budget spends nothing: BFTQ plays only its free action there.
     if r["method"].startswith("bftq") and r["budget"] == 0:
         assert costs == [0.0, 0.0], r

@@ -234,7 +234,8 @@ paths:
                     min_leaf: 5
                     max_depth: 0
                     candidates: 0
-                    max_leaves: 4096
+                    max_leaves: 1024
+                    policy_max_leaves: 4096
                   seed: 1
         "500":
           $ref: "#/components/responses/Internal"
@@ -1729,8 +1730,14 @@ components:
           $ref: "#/components/schemas/Count"
         max_leaves:
           description: >-
-            Leaves per tree at most (trees that would grow more are grown best
-            first). Absent for a model trained without a cap.
+            Leaves per tree of the Q-functions at most (trees that would grow
+            more are grown best first). Absent for a model trained without a
+            cap.
+          $ref: "#/components/schemas/Count"
+        policy_max_leaves:
+          description: >-
+            Leaves per tree of the π and b forests at most (0 is no cap).
+            Absent for a model whose π and b had the Q-functions' cap.
           $ref: "#/components/schemas/Count"
 
     ErrorCode:

@@ -246,12 +246,17 @@ pub struct TrainArgs {
     /// Maximum tree depth, 0 for none. [default: 0]
     #[arg(long)]
     pub max_depth: Option<usize>,
-    /// Leaves per tree at most, 0 for no cap; a tree that would grow more
-    /// makes the splits that lower its error most first. Bounds the model's
-    /// size on large batches (a forest on fewer than this x min-leaf rows is
-    /// the same without it). [default: 4096]
+    /// Leaves per tree of the Q-functions at most, 0 for no cap; a tree
+    /// that would grow more makes the splits that lower its error most
+    /// first. On large batches it keeps leaves large enough for honest cost
+    /// estimates (a forest on fewer than this x min-leaf rows is the same
+    /// without it). [default: 1024]
     #[arg(long)]
     pub max_leaves: Option<usize>,
+    /// Leaves per tree of the π and b forests at most, 0 for no cap: bounds
+    /// the model's size on large batches. [default: 4096]
+    #[arg(long)]
+    pub policy_max_leaves: Option<usize>,
     /// Seed of the randomised trees. [default: 0]
     #[arg(long)]
     pub seed: Option<u64>,

@@ -88,6 +88,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     if let Some(v) = a.max_leaves {
         p.regressor.max_leaves = v;
     }
+    if let Some(v) = a.policy_max_leaves {
+        p.regressor.policy_max_leaves = Some(v);
+    }
     if a.actions.is_some() {
         p.actions = a.actions;
     }

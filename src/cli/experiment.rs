@@ -59,16 +59,25 @@ pub struct ExperimentArgs {
     /// Minimum samples per leaf. [default: 5]
     #[arg(long)]
     pub min_leaf: Option<usize>,
-    /// Leaves per tree at most, as `bftq train --max-leaves`. [default: 4096]
+    /// Leaves per tree of the Q-functions at most, as `bftq train
+    /// --max-leaves`. [default: 1024]
     #[arg(long)]
     pub max_leaves: Option<usize>,
+    /// Leaves per tree of π and b at most, as `bftq train
+    /// --policy-max-leaves`. [default: 4096]
+    #[arg(long)]
+    pub policy_max_leaves: Option<usize>,
     /// BFTQ: comma-separated price floors, as `bftq train --floors`. [default: none]
     #[arg(long, value_delimiter = ',')]
     pub floors: Option<Vec<f64>>,
     /// The suite's methods, comma-separated, of bftq-fitted, bftq-hull,
-    /// bftq-floors and ftq. [default: all]
+    /// bftq-floors, ftq and lagrange. [default: all]
     #[arg(long, value_delimiter = ',')]
     pub methods: Option<Vec<String>>,
+    /// The suite's FTQ penalties λ (ftq and lagrange), comma-separated.
+    /// [default: 0,1,2,5,10,20,50,100]
+    #[arg(long, value_delimiter = ',')]
+    pub lambdas: Option<Vec<f64>>,
     /// The suite's BFTQ methods: Q_c read as an upper bound, as `bftq
     /// train --cost-kappa`. [default: 0]
     #[arg(long)]
@@ -112,6 +121,9 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     }
     if let Some(v) = a.max_leaves {
         cfg.train.regressor.max_leaves = v;
+    }
+    if let Some(v) = a.policy_max_leaves {
+        cfg.train.regressor.policy_max_leaves = Some(v);
     }
     if let Some(v) = &a.floors {
         cfg.train.floors = v.clone();
@@ -161,6 +173,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     if let Some(v) = &a.methods {
         cfg.methods = v.clone();
     }
+    if let Some(v) = &a.lambdas {
+        cfg.lambdas = v.clone();
+    }
     if let Some(v) = a.cost_kappa {
         cfg.train.cost_kappa = v;
     }
@@ -172,6 +187,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.max_leaves {
         cfg.train.regressor.max_leaves = v;
+    }
+    if let Some(v) = a.policy_max_leaves {
+        cfg.train.regressor.policy_max_leaves = Some(v);
     }
     if let Some(v) = a.cross_fit {
         cfg.train.cross_fit = v;

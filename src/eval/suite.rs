@@ -11,7 +11,13 @@
 //! - `ftq`: FTQ(λ) over a grid of λ, the λ picked per budget by the models'
 //!   own estimates at the start (the most estimated reward among those whose
 //!   estimated cost is within β, else the least estimated cost): what a user
-//!   without a simulator can do.
+//!   without a simulator can do;
+//! - `lagrange`: the same FTQ(λ) policies mixed at the first step, the two
+//!   λ whose estimated (cost, reward) at the start bracket β on the upper
+//!   concave hull of those estimates, weighted so that the estimated cost
+//!   is β (the structure of the constrained optimum with one constraint:
+//!   a mixture of two policies greedy for r − λc). Its figures are the
+//!   mixture's, from each policy's own episodes (the means mix linearly).
 //!
 //! Per method, batch size and budget: the mean reward and cost over worlds,
 //! the mean and worst overspend (cost − β), and the mean gap to the optimum
@@ -72,7 +78,7 @@ impl Default for SuiteConfig {
 }
 
 /// The methods, in table order.
-pub const SUITE_METHODS: [&str; 4] = ["bftq-fitted", "bftq-hull", "bftq-floors", "ftq"];
+pub const SUITE_METHODS: [&str; 5] = ["bftq-fitted", "bftq-hull", "bftq-floors", "ftq", "lagrange"];
 
 /// One method at one batch size and budget, over the worlds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,6 +92,11 @@ pub struct SuiteRow {
     pub overspend_mean: f64,
     /// Largest over worlds of cost − β.
     pub overspend_worst: f64,
+    /// Worlds whose mean cost is above β by more than its 95% half-width
+    /// (`cost_ci95`): where the budget was broken beyond the Monte Carlo
+    /// error.
+    #[serde(default)]
+    pub worlds_over_budget: usize,
     /// Mean over worlds of the optimum's reward at β minus the reward.
     pub gap_at_budget: f64,
     /// Mean over worlds of the optimum's reward at the cost spent minus the reward.
@@ -214,26 +225,131 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
             eval_seed,
         )?);
     }
-    if run("ftq") {
-        out.push(ftq_by_estimates(world, cfg, transitions, seed, eval_seed)?);
+    if run("ftq") || run("lagrange") {
+        let models = ftq_models(world, cfg, transitions, seed)?;
+        if run("ftq") {
+            out.push(ftq_by_estimates(&models, world, cfg, eval_seed)?);
+        }
+        if run("lagrange") {
+            out.push(lagrange_mixture(&models, world, cfg, eval_seed)?);
+        }
     }
     Ok(out)
 }
 
-/// FTQ: each λ's own estimates at the start pick the λ of each budget.
-fn ftq_by_estimates(
+/// One FTQ model per λ with its own estimates at the start (reward, cost).
+fn ftq_models(
     world: &World,
     cfg: &SuiteConfig,
     transitions: usize,
     seed: u64,
-    eval_seed: u64,
-) -> crate::Result<Vec<BudgetResult>> {
+) -> crate::Result<Vec<(f64, f64, Model)>> {
     let mut ftq = Vec::new();
     for &lambda in &cfg.lambdas {
         let model = train(world, cfg, transitions, seed, Algorithm::Ftq, lambda, &[])?;
         let d = model.policy.act(&world.start, 0.0, Mode::Fitted, &mut Rng::new(0))?;
         ftq.push((d.expected_reward, d.expected_cost, model));
     }
+    Ok(ftq)
+}
+
+/// Lagrangian mixture: per budget, the two λ whose estimated (cost, reward)
+/// at the start are the ends of the hull's segment at β, mixed at the first
+/// step so that the estimated cost is β.
+fn lagrange_mixture(
+    ftq: &[(f64, f64, Model)],
+    world: &World,
+    cfg: &SuiteConfig,
+    eval_seed: u64,
+) -> crate::Result<Vec<BudgetResult>> {
+    let estimates: Vec<(f64, f64)> = ftq.iter().map(|m| (m.1, m.0)).collect();
+    let mut played: Vec<Option<BudgetResult>> = vec![None; ftq.len()];
+    let mut out = Vec::new();
+    for &budget in &cfg.budgets {
+        let weights = lagrange_weights(&estimates, budget);
+        for &(k, _) in &weights {
+            if played[k].is_none() {
+                let mut e = evaluate(&ftq[k].2.policy, world, &[0.0], cfg.episodes, Mode::Fitted, eval_seed)?;
+                played[k] = e.pop();
+            }
+        }
+        let ends: Vec<(&BudgetResult, f64)> = weights
+            .iter()
+            .filter_map(|&(k, w)| played[k].as_ref().map(|e| (e, w)))
+            .collect();
+        let Some(mut r) = mixed(&ends) else {
+            return Err(invalid("lambdas", "the suite needs at least one λ"));
+        };
+        r.budget = budget;
+        out.push(r);
+    }
+    Ok(out)
+}
+
+/// The first-step mixture of Lagrangian policies at `budget`: from each
+/// λ's estimated (cost, reward) at the start, SOLVE on their upper concave
+/// hull (the two policies whose segment holds β, weighted so that the
+/// estimated cost is β; the cheapest alone when none is within β, the
+/// most rewarding alone past the hull). `(index, weight)` pairs.
+fn lagrange_weights(estimates: &[(f64, f64)], budget: f64) -> Vec<(usize, f64)> {
+    use crate::hull::{Hull, Point};
+    let mut points: Vec<Point> = estimates
+        .iter()
+        .enumerate()
+        .map(|(k, &(q_c, q_r))| Point {
+            q_c,
+            q_r,
+            action: k,
+            budget: 0.0,
+        })
+        .collect();
+    let hull = Hull::build(&mut points);
+    if hull.is_empty() {
+        return Vec::new();
+    }
+    let mix = hull.solve(budget);
+    mix.ends()
+        .into_iter()
+        .map(|(p, w)| (p.action, w))
+        .filter(|e| e.1 > 0.0)
+        .collect()
+}
+
+/// The statistics of episodes that play `ends[i]`'s policy with
+/// probability `w_i` (their weights sum to 1), from each policy's own
+/// episodes: the means mix linearly, the variances by the law of total
+/// variance, with the episodes of one end.
+fn mixed(ends: &[(&BudgetResult, f64)]) -> Option<BudgetResult> {
+    let first = ends.first()?.0;
+    let mix = |f: &dyn Fn(&BudgetResult) -> f64| ends.iter().map(|(e, w)| w * f(e)).sum::<f64>();
+    let (reward_mean, cost_mean) = (mix(&|e| e.reward_mean), mix(&|e| e.cost_mean));
+    let var = |mean: f64, m: &dyn Fn(&BudgetResult) -> f64, s: &dyn Fn(&BudgetResult) -> f64| {
+        (mix(&|e| s(e) * s(e) + m(e) * m(e)) - mean * mean).max(0.0)
+    };
+    let reward_std = var(reward_mean, &|e| e.reward_mean, &|e| e.reward_std).sqrt();
+    let cost_std = var(cost_mean, &|e| e.cost_mean, &|e| e.cost_std).sqrt();
+    let n = (first.episodes as f64).max(1.0);
+    Some(BudgetResult {
+        budget: first.budget,
+        reward_mean,
+        cost_mean,
+        reward_std,
+        cost_std,
+        episodes: first.episodes,
+        reward_ci95: 1.96 * reward_std / n.sqrt(),
+        cost_ci95: 1.96 * cost_std / n.sqrt(),
+        length_mean: mix(&|e| e.length_mean),
+        over_budget_fraction: f64::NAN,
+    })
+}
+
+/// FTQ: each λ's own estimates at the start pick the λ of each budget.
+fn ftq_by_estimates(
+    ftq: &[(f64, f64, Model)],
+    world: &World,
+    cfg: &SuiteConfig,
+    eval_seed: u64,
+) -> crate::Result<Vec<BudgetResult>> {
     let mut picked = Vec::new();
     for &budget in &cfg.budgets {
         let within = ftq.iter().filter(|m| m.1 <= budget).max_by(|a, b| a.0.total_cmp(&b.0));
@@ -354,6 +470,7 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
                         .iter()
                         .map(|r| r.cost_mean - budget)
                         .fold(f64::NEG_INFINITY, f64::max),
+                    worlds_over_budget: per_world.iter().filter(|r| r.cost_mean - budget > r.cost_ci95).count(),
                     gap_at_budget: mean(&|w, r| optima[w].reward_at_budget[j] - r.reward_mean),
                     gap_at_cost: mean(&|w, r| reward_at_cost(&optima[w].frontier, r.cost_mean) - r.reward_mean),
                     per_world,
@@ -371,12 +488,12 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
 /// The suite's table: one row per method, batch size and budget.
 pub fn suite_table(report: &SuiteReport) -> String {
     let mut out = String::from(
-        "| method | transitions | β | reward | cost | overspend (mean) | overspend (worst) | gap at β | gap at cost |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| method | transitions | β | reward | cost | overspend (mean) | overspend (worst) | worlds over β + CI | gap at β | gap at cost |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in &report.rows {
         out.push_str(&format!(
-            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} | {:+.3} | {:+.3} | {:+.3} |\n",
+            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} | {:+.3} | {} | {:+.3} | {:+.3} |\n",
             r.method,
             r.transitions,
             r.budget,
@@ -384,6 +501,7 @@ pub fn suite_table(report: &SuiteReport) -> String {
             r.cost_mean,
             r.overspend_mean,
             r.overspend_worst,
+            r.worlds_over_budget,
             r.gap_at_budget,
             r.gap_at_cost
         ));
@@ -422,6 +540,45 @@ mod tests {
         cfg.methods = vec!["bftq-hul".into()];
         let e = suite(&cfg, &mut |_, _| {}).expect_err("refused").to_string();
         assert!(e.contains("methods") && e.contains("bftq-hul"), "{e}");
+    }
+
+    #[test]
+    fn the_lagrangian_mixture_meets_the_budget_on_the_hull_of_the_estimates() {
+        // (cost, reward) of λ = 0, 1, 10, 5: the last lies below the chord
+        // from (0, 0) to (0.25, 0.6) (0.3 at cost 0.125) and never plays.
+        let est = [(0.5, 0.9), (0.25, 0.6), (0.0, 0.0), (0.125, 0.1)];
+        assert_eq!(lagrange_weights(&est, 0.125), [(2, 0.5), (1, 0.5)]);
+        assert_eq!(lagrange_weights(&est, 0.375), [(1, 0.5), (0, 0.5)]);
+        assert_eq!(lagrange_weights(&est, 0.25), [(1, 1.0)]);
+        assert_eq!(lagrange_weights(&est, 1.0), [(0, 1.0)]);
+        // Nothing within the budget: the cheapest alone.
+        assert_eq!(lagrange_weights(&[(0.2, 0.5), (0.4, 0.7)], 0.1), [(0, 1.0)]);
+    }
+
+    #[test]
+    fn a_mixture_of_two_policies_has_their_mixed_means_and_the_total_variance() {
+        let end = |cost_mean: f64, cost_std: f64, reward_mean: f64| BudgetResult {
+            budget: 0.0,
+            reward_mean,
+            cost_mean,
+            reward_std: 0.0,
+            cost_std,
+            episodes: 100,
+            reward_ci95: 0.0,
+            cost_ci95: 0.0,
+            length_mean: 2.0,
+            over_budget_fraction: f64::NAN,
+        };
+        // Half the episodes never pay, half pay 1 one time in two: a
+        // mixed episode pays 1 one time in four, variance 1/4 * 3/4.
+        let (a, b) = (end(0.0, 0.0, 0.2), end(0.5, 0.5, 0.6));
+        let m = mixed(&[(&a, 0.5), (&b, 0.5)]).expect("two ends");
+        assert_eq!((m.cost_mean, m.reward_mean), (0.25, 0.4));
+        assert!((m.cost_std - 0.1875f64.sqrt()).abs() < 1e-12, "{}", m.cost_std);
+        assert!((m.cost_ci95 - 1.96 * 0.1875f64.sqrt() / 10.0).abs() < 1e-12);
+        // The reward's variance is its means' spread alone: 0.04.
+        assert!((m.reward_std - 0.2).abs() < 1e-12, "{}", m.reward_std);
+        assert!(mixed(&[]).is_none());
     }
 
     #[test]

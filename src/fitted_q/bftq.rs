@@ -207,7 +207,7 @@ fn fit_policy(
     let seed = fit_seed(p.seed, usize::MAX >> 44, 0);
     BudgetModel::fit(
         p.budget_mode,
-        params.forest(),
+        &params.forest().for_policy(),
         Rows::new(&batch.states, d),
         &targets,
         grid,

@@ -56,21 +56,24 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     };
     let largest = batch_largest_action(batch, n_actions) as f64;
     // Every forest a run keeps: leaves of `outputs` f32 values and two nodes each.
-    let cap = match p.regressor.max_leaves {
+    let cap_of = |max_leaves: usize| match max_leaves {
         0 => f64::INFINITY,
         l => l as f64,
     };
-    let forest =
-        |rows: f64, outputs: f64| trees * (rows / leaf_rows).clamp(1.0, cap) * (outputs * 4.0 + 2.0 * NODE_BYTES);
+    let q_cap = cap_of(p.regressor.max_leaves);
+    let pi_b_cap = cap_of(p.regressor.policy_max_leaves.unwrap_or(p.regressor.max_leaves));
+    let forest = |rows: f64, outputs: f64, cap: f64| {
+        trees * (rows / leaf_rows).clamp(1.0, cap) * (outputs * 4.0 + 2.0 * NODE_BYTES)
+    };
     let q_set: f64 = (0..n_actions)
-        .map(|i| forest(batch_count(batch, i) as f64 * rows_per, outputs))
+        .map(|i| forest(batch_count(batch, i) as f64 * rows_per, outputs, q_cap))
         .sum();
     let pi_b_outputs = match p.budget_mode {
         BudgetMode::Axis => 2.0 * a * k,
         BudgetMode::Feature => 2.0 * a,
     };
     let pi_b = if p.algo == Algorithm::Bftq {
-        forest(n * rows_per, pi_b_outputs)
+        forest(n * rows_per, pi_b_outputs, pi_b_cap)
     } else {
         0.0
     };
@@ -85,7 +88,7 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
         BudgetMode::Feature => d + 1.0,
     };
     // A tree grown best first also holds its open nodes' two sums each.
-    let growing = |rows: f64, outputs: f64| {
+    let growing = |rows: f64, outputs: f64, cap: f64| {
         let copy = rows * (inputs + outputs) * f64s;
         let copied = (COPY_MIN_BYTES as f64..=COPY_BYTES as f64).contains(&copy);
         let rows_held = if copied { copy } else { rows * 4.0 };
@@ -116,7 +119,7 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
         + q_sets * q_set
         + largest * 2.0 * k * f64s
         + feature_rows(largest)
-        + growing(largest * rows_per, outputs)
+        + growing(largest * rows_per, outputs, q_cap)
         + kept;
     // Fitting π and b: the final Q-functions, the π/b targets and trees.
     let pi_fit = data
@@ -124,7 +127,7 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
         + n * k * 2.0 * a * f64s
         + policy_chunk
         + feature_rows(n)
-        + growing(n * rows_per, pi_b_outputs)
+        + growing(n * rows_per, pi_b_outputs, pi_b_cap)
         + pi_b
         + kept;
     // Saving: every forest, and the file's bytes.

@@ -26,6 +26,7 @@ pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
             max_depth: 0,
             candidates: 0,
             max_leaves: 0,
+            policy_max_leaves: None,
         },
         ..TrainParams::default()
     }
@@ -325,6 +326,7 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         max_depth: 0,
         candidates: 2,
         max_leaves: 0,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid");
@@ -389,4 +391,46 @@ fn chunking_the_targets_changes_no_bit_of_a_model() {
         };
         assert_eq!(residuals(&whole), residuals(&chunked), "{params:?}");
     }
+}
+
+#[test]
+fn the_q_functions_and_pi_b_grow_to_their_own_leaf_caps() {
+    let world = crate::env::World::paper_5x5();
+    let batch = crate::env::generate(&world, 600, 3);
+    let params = |policy_max_leaves| TrainParams {
+        iterations: 2,
+        regressor: ForestParams {
+            trees: 2,
+            min_leaf: 2,
+            max_leaves: 4,
+            policy_max_leaves,
+            ..ForestParams::default()
+        },
+        ..TrainParams::default()
+    };
+    let per_tree = |f: &crate::regressor::Forest| -> Vec<usize> {
+        f.trees()
+            .iter()
+            .map(|t| t.leaf_values().len() / f.n_outputs())
+            .collect()
+    };
+    let policy = policy_of(&batch, params(Some(12)));
+    let v = &policy.variants()[0];
+    // The moves' Q-functions reach the cap; `dont_move`'s (always 0, 0)
+    // is one leaf.
+    let q: Vec<Vec<usize>> = v.q.models().iter().map(|m| per_tree(m.forest())).collect();
+    assert_eq!(q, [vec![4, 4], vec![4, 4], vec![1, 1]]);
+    assert!(
+        per_tree(v.pi_b.forest()).iter().all(|&l| l == 12),
+        "{:?}",
+        per_tree(v.pi_b.forest())
+    );
+    // Without a cap of their own, π and b take the Q-functions'.
+    let policy = policy_of(&batch, params(None));
+    let pi_b = &policy.variants()[0].pi_b;
+    assert!(
+        per_tree(pi_b.forest()).iter().all(|&l| l == 4),
+        "{:?}",
+        per_tree(pi_b.forest())
+    );
 }

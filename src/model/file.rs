@@ -321,11 +321,14 @@ impl Model {
 
 /// The training record from its JSON. A record's settings that do not
 /// name a leaf cap are from a model without one (the cap's 0, which is left
-/// out when written), whatever the default of a new training.
+/// out when written), and those that do not name π and b's cap are from a
+/// model whose π and b had the Q-functions' cap (`None`, left out when
+/// written), whatever the defaults of a new training.
 fn decode_record(json: &[u8]) -> serde_json::Result<TrainingInfo> {
     let mut value: serde_json::Value = serde_json::from_slice(json)?;
     if let Some(regressor) = value.pointer_mut("/params/regressor").and_then(|r| r.as_object_mut()) {
         regressor.entry("max_leaves").or_insert(0.into());
+        regressor.entry("policy_max_leaves").or_insert(serde_json::Value::Null);
     }
     serde_json::from_value(value)
 }

@@ -185,7 +185,7 @@ fn the_shipped_model_reads_and_writes_back_its_own_bytes() {
         m.to_bytes().expect("encodes") == bytes,
         "the shipped model does not write back its bytes"
     );
-    assert_eq!(m.fingerprint().expect("fp"), "c2e3d6636a45cb00");
+    assert_eq!(m.fingerprint().expect("fp"), "37cd4af6d2c28b35");
 }
 
 #[test]
@@ -230,34 +230,56 @@ fn the_fingerprint_hashes_the_encoded_policy_settings_and_data() {
 #[test]
 fn a_record_without_a_leaf_cap_reads_as_a_model_without_one() {
     use crate::params::ForestParams;
-    let with_cap = |max_leaves| {
+    let with_caps = |max_leaves, policy_max_leaves| {
         model_of(TrainParams {
             regressor: ForestParams {
                 max_leaves,
+                policy_max_leaves,
                 ..ForestParams::default()
             },
             ..TrainParams::default()
         })
     };
-    // The default cap is written and read back.
-    let capped = with_cap(4096);
+    // The default caps are written and read back.
+    let capped = with_caps(1024, Some(4096));
     let json = serde_json::to_string(&capped.info.params).expect("json");
-    assert!(json.contains(r#""max_leaves":4096"#), "{json}");
+    assert!(json.contains(r#""max_leaves":1024,"policy_max_leaves":4096"#), "{json}");
     let back = Model::from_bytes(&capped.to_bytes().expect("encodes"), "m").expect("loads");
-    assert_eq!(back.info.params.regressor.max_leaves, 4096);
+    assert_eq!(back.info.params.regressor.max_leaves, 1024);
+    assert_eq!(back.info.params.regressor.policy_max_leaves, Some(4096));
     // No cap is left out of the record, as by every build before the cap,
     // and a record without it is read as no cap, not as today's default:
     // such a file keeps its bytes and its fingerprint.
-    let free = with_cap(0);
+    let free = with_caps(0, None);
     let json = serde_json::to_string(&free.info.params).expect("json");
     assert!(!json.contains("max_leaves"), "{json}");
     let bytes = free.to_bytes().expect("encodes");
     let back = Model::from_bytes(&bytes, "m").expect("loads");
     assert_eq!(back.info.params.regressor.max_leaves, 0);
+    assert_eq!(back.info.params.regressor.policy_max_leaves, None);
     assert_eq!(back.to_bytes().expect("encodes"), bytes);
     assert_eq!(back.fingerprint().expect("fp"), free.fingerprint().expect("fp"));
     assert_ne!(free.fingerprint().expect("fp"), capped.fingerprint().expect("fp"));
-    // A config file without the key takes the default cap.
+    // One cap for every forest (the record of a build before π and b had
+    // their own) reads as that cap for π and b too, and keeps its bytes.
+    let one = with_caps(4096, None);
+    let json = serde_json::to_string(&one.info.params).expect("json");
+    assert!(
+        json.contains(r#""max_leaves":4096"#) && !json.contains("policy_max_leaves"),
+        "{json}"
+    );
+    let bytes = one.to_bytes().expect("encodes");
+    let back = Model::from_bytes(&bytes, "m").expect("loads");
+    assert_eq!(back.info.params.regressor.policy_max_leaves, None);
+    assert_eq!(back.to_bytes().expect("encodes"), bytes);
+    // A config file without the keys takes the default caps; `null` gives
+    // π and b the Q-functions' cap.
     let config: TrainParams = serde_json::from_str(r#"{"regressor": {"trees": 3}}"#).expect("config");
-    assert_eq!(config.regressor.max_leaves, 4096);
+    assert_eq!(config.regressor.max_leaves, 1024);
+    assert_eq!(config.regressor.policy_max_leaves, Some(4096));
+    let config: TrainParams =
+        serde_json::from_str(r#"{"regressor": {"max_leaves": 64, "policy_max_leaves": null}}"#).expect("config");
+    assert_eq!(config.regressor.policy_max_leaves, None);
+    let valid = config.check().expect("valid");
+    assert_eq!(valid.forest().for_policy().get().max_leaves, 64);
 }

@@ -18,10 +18,18 @@ pub enum RegressorKind {
 
 kebab_enum_str!(RegressorKind, Tree => "tree", ExtraTrees => "extra-trees");
 
-/// The default cap on leaves per tree: a batch of up to 20,480 rows per
-/// forest (with the default min leaf of 5) grows the same trees as without
-/// a cap; a million-row one stays tens of megabytes instead of hundreds.
-pub const DEFAULT_MAX_LEAVES: usize = 4096;
+/// The default cap on leaves per tree of the Q-functions: a forest on up to
+/// 5,120 rows (an action's share of 15,000 transitions, with the default
+/// min leaf of 5) grows the same trees as without a cap; past that its
+/// leaves grow with the batch (about 33 rows a leaf at 100,000
+/// transitions), which keeps SOLVE from picking the actions whose cost
+/// came out low in a handful of rows (docs/quality.md).
+pub const DEFAULT_MAX_LEAVES: usize = 1024;
+
+/// The default cap on leaves per tree of π and b, which are fitted on every
+/// row: a forest on up to 20,480 rows grows the same trees as without a
+/// cap; a million-row one stays tens of megabytes instead of hundreds.
+pub const DEFAULT_POLICY_MAX_LEAVES: usize = 4096;
 
 /// Settings of a tree ensemble, as a user gives them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -46,6 +54,11 @@ pub struct ForestParams {
     /// means: models trained before the cap keep their fingerprints.
     #[serde(skip_serializing_if = "is_uncapped")]
     pub max_leaves: usize,
+    /// Leaves per tree at most of the π and b forests (0 = no cap); `None`:
+    /// `max_leaves`, which a record without it means (models trained
+    /// before the two caps had one for every forest).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub policy_max_leaves: Option<usize>,
 }
 
 fn is_uncapped(v: &usize) -> bool {
@@ -61,6 +74,7 @@ impl Default for ForestParams {
             max_depth: 0,
             candidates: 0,
             max_leaves: DEFAULT_MAX_LEAVES,
+            policy_max_leaves: Some(DEFAULT_POLICY_MAX_LEAVES),
         }
     }
 }
@@ -97,5 +111,13 @@ impl ValidForestParams {
     /// The checked settings.
     pub fn get(&self) -> &ForestParams {
         &self.0
+    }
+
+    /// The settings of the π and b forests: these, with their own cap.
+    pub fn for_policy(&self) -> ValidForestParams {
+        let mut p = self.0;
+        p.max_leaves = p.policy_max_leaves.unwrap_or(p.max_leaves);
+        p.policy_max_leaves = None;
+        ValidForestParams(p)
     }
 }

@@ -9,6 +9,7 @@ fn tree_params(min_leaf: usize) -> ValidForestParams {
         max_depth: 0,
         candidates: 0,
         max_leaves: 0,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid")
@@ -72,6 +73,7 @@ fn extra(trees: usize) -> ValidForestParams {
         max_depth: 0,
         candidates: 0,
         max_leaves: 0,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid")
@@ -155,6 +157,7 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         max_depth: 0,
         candidates: 3,
         max_leaves: 0,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid");
@@ -184,6 +187,7 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         max_depth: 2,
         candidates: 1,
         max_leaves: 0,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid")
@@ -236,6 +240,7 @@ fn capped(kind: RegressorKind, trees: usize, min_leaf: usize, max_leaves: usize)
         max_depth: 0,
         candidates: 0,
         max_leaves,
+        policy_max_leaves: None,
     }
     .check()
     .expect("valid")
