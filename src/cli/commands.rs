@@ -128,7 +128,7 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
         bail!(
             "training would need about {} at its peak ({}), above --max-memory {}: \
              train on fewer transitions, fewer trees (--trees), larger leaves (--min-leaf) \
-             or fewer of them (--max-leaves)",
+             or fewer of them (--max-leaves, --policy-max-leaves)",
             human_size(estimate.bytes),
             estimate.stage,
             human_size(limit)

@@ -263,20 +263,19 @@ fn lagrange_mixture(
     eval_seed: u64,
 ) -> crate::Result<Vec<BudgetResult>> {
     let estimates: Vec<(f64, f64)> = ftq.iter().map(|m| (m.1, m.0)).collect();
-    let mut played: Vec<Option<BudgetResult>> = vec![None; ftq.len()];
     let mut out = Vec::new();
     for &budget in &cfg.budgets {
-        let weights = lagrange_weights(&estimates, budget);
-        for &(k, _) in &weights {
-            if played[k].is_none() {
-                let mut e = evaluate(&ftq[k].2.policy, world, &[0.0], cfg.episodes, Mode::Fitted, eval_seed)?;
-                played[k] = e.pop();
+        // Each end's episodes from a stream of its own, so that the two
+        // ends' means are independent estimates.
+        let mut ends = Vec::new();
+        for (k, w) in lagrange_weights(&estimates, budget) {
+            let seed = Rng::stream(eval_seed, 1 + k as u64).next_u64();
+            let mut e = evaluate(&ftq[k].2.policy, world, &[budget], cfg.episodes, Mode::Fitted, seed)?;
+            if let Some(e) = e.pop() {
+                ends.push((e, w));
             }
         }
-        let ends: Vec<(&BudgetResult, f64)> = weights
-            .iter()
-            .filter_map(|&(k, w)| played[k].as_ref().map(|e| (e, w)))
-            .collect();
+        let ends: Vec<(&BudgetResult, f64)> = ends.iter().map(|(e, w)| (e, *w)).collect();
         let Some(mut r) = mixed(&ends) else {
             return Err(invalid("lambdas", "the suite needs at least one λ"));
         };
@@ -315,10 +314,13 @@ fn lagrange_weights(estimates: &[(f64, f64)], budget: f64) -> Vec<(usize, f64)> 
         .collect()
 }
 
-/// The statistics of episodes that play `ends[i]`'s policy with
-/// probability `w_i` (their weights sum to 1), from each policy's own
-/// episodes: the means mix linearly, the variances by the law of total
-/// variance, with the episodes of one end.
+/// The statistics of the mixture that plays `ends[i]`'s policy with
+/// probability `w_i` (the weights sum to 1), from each policy's own
+/// episodes at the same budget: the means and the fraction over budget mix
+/// linearly; the standard deviations are those of one mixed episode (the
+/// law of total variance); the confidence half-widths are those of the
+/// mixed means, `sqrt(sum (w_i ci_i)^2)`, the ends' episodes being
+/// independent.
 fn mixed(ends: &[(&BudgetResult, f64)]) -> Option<BudgetResult> {
     let first = ends.first()?.0;
     let mix = |f: &dyn Fn(&BudgetResult) -> f64| ends.iter().map(|(e, w)| w * f(e)).sum::<f64>();
@@ -326,20 +328,19 @@ fn mixed(ends: &[(&BudgetResult, f64)]) -> Option<BudgetResult> {
     let var = |mean: f64, m: &dyn Fn(&BudgetResult) -> f64, s: &dyn Fn(&BudgetResult) -> f64| {
         (mix(&|e| s(e) * s(e) + m(e) * m(e)) - mean * mean).max(0.0)
     };
-    let reward_std = var(reward_mean, &|e| e.reward_mean, &|e| e.reward_std).sqrt();
-    let cost_std = var(cost_mean, &|e| e.cost_mean, &|e| e.cost_std).sqrt();
-    let n = (first.episodes as f64).max(1.0);
+    let half_width =
+        |ci: &dyn Fn(&BudgetResult) -> f64| ends.iter().map(|(e, w)| (w * ci(e)).powi(2)).sum::<f64>().sqrt();
     Some(BudgetResult {
         budget: first.budget,
         reward_mean,
         cost_mean,
-        reward_std,
-        cost_std,
-        episodes: first.episodes,
-        reward_ci95: 1.96 * reward_std / n.sqrt(),
-        cost_ci95: 1.96 * cost_std / n.sqrt(),
+        reward_std: var(reward_mean, &|e| e.reward_mean, &|e| e.reward_std).sqrt(),
+        cost_std: var(cost_mean, &|e| e.cost_mean, &|e| e.cost_std).sqrt(),
+        episodes: ends.iter().map(|(e, _)| e.episodes).sum(),
+        reward_ci95: half_width(&|e| e.reward_ci95),
+        cost_ci95: half_width(&|e| e.cost_ci95),
         length_mean: mix(&|e| e.length_mean),
-        over_budget_fraction: f64::NAN,
+        over_budget_fraction: mix(&|e| e.over_budget_fraction),
     })
 }
 
@@ -357,11 +358,10 @@ fn ftq_by_estimates(
         let Some((_, _, model)) = within.or_else(cheapest) else {
             return Err(invalid("lambdas", "the suite needs at least one λ"));
         };
-        let mut r = evaluate(&model.policy, world, &[0.0], cfg.episodes, Mode::Fitted, eval_seed)?;
-        let mut r = r.remove(0);
-        r.budget = budget;
-        r.over_budget_fraction = f64::NAN;
-        picked.push(r);
+        // FTQ ignores the budget: the same episodes at any budget, with the
+        // fraction over this one.
+        let mut r = evaluate(&model.policy, world, &[budget], cfg.episodes, Mode::Fitted, eval_seed)?;
+        picked.extend(r.pop());
     }
     Ok(picked)
 }
@@ -557,27 +557,29 @@ mod tests {
 
     #[test]
     fn a_mixture_of_two_policies_has_their_mixed_means_and_the_total_variance() {
-        let end = |cost_mean: f64, cost_std: f64, reward_mean: f64| BudgetResult {
-            budget: 0.0,
+        let end = |cost_mean: f64, cost_std: f64, reward_mean: f64, over: f64| BudgetResult {
+            budget: 0.1,
             reward_mean,
             cost_mean,
             reward_std: 0.0,
             cost_std,
             episodes: 100,
             reward_ci95: 0.0,
-            cost_ci95: 0.0,
+            cost_ci95: 1.96 * cost_std / 10.0,
             length_mean: 2.0,
-            over_budget_fraction: f64::NAN,
+            over_budget_fraction: over,
         };
         // Half the episodes never pay, half pay 1 one time in two: a
         // mixed episode pays 1 one time in four, variance 1/4 * 3/4.
-        let (a, b) = (end(0.0, 0.0, 0.2), end(0.5, 0.5, 0.6));
+        let (a, b) = (end(0.0, 0.0, 0.2, 0.0), end(0.5, 0.5, 0.6, 0.5));
         let m = mixed(&[(&a, 0.5), (&b, 0.5)]).expect("two ends");
-        assert_eq!((m.cost_mean, m.reward_mean), (0.25, 0.4));
+        assert_eq!((m.cost_mean, m.reward_mean, m.over_budget_fraction), (0.25, 0.4, 0.25));
         assert!((m.cost_std - 0.1875f64.sqrt()).abs() < 1e-12, "{}", m.cost_std);
-        assert!((m.cost_ci95 - 1.96 * 0.1875f64.sqrt() / 10.0).abs() < 1e-12);
         // The reward's variance is its means' spread alone: 0.04.
         assert!((m.reward_std - 0.2).abs() < 1e-12, "{}", m.reward_std);
+        // The mean's half-width: half of b's (a's is 0), 0.5 * 1.96 * 0.5 / 10.
+        assert!((m.cost_ci95 - 0.049).abs() < 1e-12, "{}", m.cost_ci95);
+        assert_eq!((m.episodes, m.budget), (200, 0.1));
         assert!(mixed(&[]).is_none());
     }
 

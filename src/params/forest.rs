@@ -19,9 +19,9 @@ pub enum RegressorKind {
 kebab_enum_str!(RegressorKind, Tree => "tree", ExtraTrees => "extra-trees");
 
 /// The default cap on leaves per tree of the Q-functions: a forest on up to
-/// 5,120 rows (an action's share of 15,000 transitions, with the default
-/// min leaf of 5) grows the same trees as without a cap; past that its
-/// leaves grow with the batch (about 33 rows a leaf at 100,000
+/// 5,120 rows (with the default min leaf of 5; an action's share of 15,000
+/// transitions is about 5,000) grows the same trees as without a cap; past
+/// that its leaves grow with the batch (about 33 rows a leaf at 100,000
 /// transitions), which keeps SOLVE from picking the actions whose cost
 /// came out low in a handful of rows (docs/quality.md).
 pub const DEFAULT_MAX_LEAVES: usize = 1024;
