@@ -61,7 +61,7 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
         l => l as f64,
     };
     let q_cap = cap_of(p.regressor.max_leaves);
-    let pi_b_cap = cap_of(p.regressor.policy_max_leaves.unwrap_or(p.regressor.max_leaves));
+    let pi_b_cap = cap_of(params.forest().for_policy().get().max_leaves);
     let forest = |rows: f64, outputs: f64, cap: f64| {
         trees * (rows / leaf_rows).clamp(1.0, cap) * (outputs * 4.0 + 2.0 * NODE_BYTES)
     };

@@ -44,7 +44,8 @@ pub struct ForestParams {
     pub max_depth: usize,
     /// Candidate splits per node for extra-trees (0 = one per feature).
     pub candidates: usize,
-    /// Leaves per tree at most (0 = no cap). A tree that would grow more is
+    /// Leaves per tree at most of the Q-functions, and of π and b unless
+    /// `policy_max_leaves` says otherwise (0 = no cap). A tree that would grow more is
     /// grown best first: the split that lowers the error most is made
     /// next, so the leaves go where the targets change and a flat region
     /// stays one leaf. Bounds a model's size, its load time and the time of
