@@ -129,10 +129,11 @@ for r in rows:
     assert abs(r["gap_at_budget"] - gap) < 1e-9, r
     over = sum(w["cost_mean"] - r["budget"] > w["cost_ci95"] for w in r["per_world"])
     assert r["worlds_over_budget"] == over, r
-    # A zero budget spends nothing: BFTQ plays only its free action there.
-    if r["method"].startswith("bftq") and r["budget"] == 0:
+    # A zero budget spends nothing: BFTQ and the Lagrangian model play only
+    # their free action there.
+    if (r["method"].startswith("bftq") or r["method"] == "lagrange") and r["budget"] == 0:
         assert costs == [0.0, 0.0], r
-print("suite: %d rows, consistent with their worlds; BFTQ spends nothing at β = 0" % len(rows))
+print("suite: %d rows, consistent with their worlds; BFTQ and lagrange spend nothing at β = 0" % len(rows))
 PY
 
 echo "--- examples/bmdp: BFTQ's exact recursion against the LP at β = 0.1 (docs/quality.md)"

@@ -994,7 +994,7 @@ components:
         mistyped field, a number out of range (a negative budget, seed or
         cost, or `1e999`), a state or `next_state` whose length is not the
         model's `state_dim`, a `floor` that is not one of the model's price
-        floors.
+        floors (or prices λ).
         `details.field` is the top-level field at fault (null when the body
         is not an object), `details.path` where in it.
       headers:
@@ -1301,10 +1301,11 @@ components:
         floor:
           description: |
             The price floor to follow: one of the model's (`price_floors` of
-            `GET /v1/model`; 0 for a model without floors), as the `floor` of
-            the episode's first decision named it. Without one (or null), the
-            decision is an episode's first step, which picks the floor. Any
-            other value is a 422 naming `floor`.
+            `GET /v1/model`; 0 for a model without floors; for a Lagrangian
+            model one of its `lambdas`), as the `floor` of the episode's first
+            decision named it. Without one (or null), the decision is an
+            episode's first step, which picks the floor (a Lagrangian model
+            draws it). Any other value is a 422 naming `floor`.
           oneOf:
             - type: number
               minimum: 0
@@ -1346,7 +1347,7 @@ components:
           description: The last create, act, retry, feedback or end (a read does not count; with Redis, the last act that moved the episode on).
           $ref: "#/components/schemas/Timestamp"
         floor:
-          description: Models with price floors only, once the first step is played — the floor it picked, which every later step follows.
+          description: Models with price floors (or Lagrangian ones, the price λ) only, once the first step is played — the floor it picked, which every later step follows.
           type: number
           minimum: 0
 
@@ -1408,8 +1409,8 @@ components:
           type: number
           minimum: 0
         mode:
-          description: "`fitted` or `hull` (BFTQ, as `--mode` says; an episode's first step on a model with price floors is always `hull`), `greedy` (FTQ)."
-          enum: [fitted, hull, greedy]
+          description: "`fitted` or `hull` (BFTQ, as `--mode` says; an episode's first step on a model with price floors is always `hull`), `greedy` (FTQ), `lagrange` (a Lagrangian model, in either server mode)."
+          enum: [fitted, hull, greedy, lagrange]
         floor:
           description: |
             Models trained with price floors only: the floor of the variant
@@ -1418,6 +1419,13 @@ components:
             The first step picks it (the variant that earns most within the
             budget); the episode keeps it, and a stateless caller passes it
             back as the request's `floor`.
+            Lagrangian models (`algorithm: lagrange`): the price λ whose
+            greedy policy decided. The first step draws it from the mixture
+            of the two prices that bracket the budget on the hull of their
+            estimates at this state; the episode keeps it, and every later
+            decision is that price's greedy action, with the budget passed on
+            unchanged (the budget holds for the episode's expected cost,
+            in expectation over the first step's draw).
           type: number
           minimum: 0
     StatelessDecision:
@@ -1511,8 +1519,17 @@ components:
           items:
             type: number
             minimum: 0
+        lambdas:
+          description: |
+            Lagrangian models (`bftq train --algo lagrange`) only: the prices
+            λ a decision can follow, increasing, one FTQ(λ) policy each.
+          type: array
+          minItems: 1
+          items:
+            type: number
+            minimum: 0
         algorithm:
-          enum: [bftq, ftq]
+          enum: [bftq, ftq, lagrange]
         gamma:
           description: The reward discount.
           type: number
@@ -1548,7 +1565,7 @@ components:
           minimum: 0
           maximum: 1
         algorithm:
-          enum: [bftq, ftq]
+          enum: [bftq, ftq, lagrange]
         state_dim:
           $ref: "#/components/schemas/Count"
         actions:

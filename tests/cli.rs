@@ -1040,3 +1040,56 @@ fn train_estimates_its_memory_and_refuses_above_max_memory() {
         assert!(p["leaves"].as_u64().unwrap() >= 3 && p["nodes"].as_u64().unwrap() >= p["leaves"].as_u64().unwrap());
     }
 }
+
+/// One state, four terminal actions twice each (both cross-fitting folds
+/// see every action): a0 (0, 0), a1 (0.6, 0.25), a2 (0.9, 0.5), a3 (0.1, 0.125).
+const BANDIT: &str = "state_0,action,reward,cost,next_state_0,done\n\
+1,0,0,0,1,1\n1,0,0,0,1,1\n1,1,0.6,0.25,1,1\n1,1,0.6,0.25,1,1\n\
+1,2,0.9,0.5,1,1\n1,2,0.9,0.5,1,1\n1,3,0.1,0.125,1,1\n1,3,0.1,0.125,1,1\n";
+
+#[test]
+fn a_lagrangian_model_through_train_inspect_and_act() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = train_exact(dir.path(), BANDIT, "1", &["--algo", "lagrange"]);
+    let info: Value = serde_json::from_str(&ok(&["inspect", "--model", &model])).unwrap();
+    assert_eq!(info["algorithm"], "lagrange", "{info}");
+    let defaults = serde_json::json!([0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0, 100.0]);
+    assert_eq!(info["lambdas"], defaults, "{info}");
+    assert_eq!(info["training"]["params"]["cross_fit"], true, "the default: {info}");
+    assert_eq!(info["free_actions"], serde_json::json!([true, false, false, false]));
+    // Greedy: a2 up to λ = 1, a1 at λ = 2 (0.1 against a2's −0.1), a0 from
+    // 3 on. β = 0.125 mixes a0 and a1 half and half: reward 0.3.
+    let d = act(&model, "1", 0.125, "fitted");
+    assert_eq!(d["mode"], "lagrange", "{d}");
+    let p: Vec<f64> = serde_json::from_value(d["probabilities"].clone()).unwrap();
+    assert!((p[0] - 0.5).abs() < 1e-6 && (p[1] - 0.5).abs() < 1e-6, "{d}");
+    assert!((num(&d, "expected_reward") - 0.3).abs() < 1e-6, "{d}");
+    assert_eq!(num(&d, "next_budget"), 0.125, "{d}");
+    let follow: Value = serde_json::from_str(&ok(&[
+        "act", "--model", &model, "--state", "1", "--budget", "0.125", "--floor", "2",
+    ]))
+    .unwrap();
+    assert_eq!(
+        (follow["action"].as_u64(), num(&follow, "floor")),
+        (Some(1), 2.0),
+        "{follow}"
+    );
+    let d = act(&model, "1", 0.0, "hull");
+    assert_eq!(d["probabilities"], serde_json::json!([1.0, 0.0, 0.0, 0.0]), "{d}");
+    // Off-policy evaluation cannot value it yet: refused, with the reason.
+    let data = dir.path().join("batch.csv");
+    let err = fails(&["calibrate", "--model", &model, "--data", data.to_str().unwrap()]);
+    assert!(err.contains("Lagrangian"), "{err}");
+    let out = dir.path().join("bad.bftq");
+    let (data, out) = (data.to_str().unwrap(), out.to_str().unwrap());
+    for (extra, field) in [
+        (&["--algo", "lagrange", "--lambdas", "2,1"][..], "lambdas"),
+        (&["--algo", "lagrange", "--lambda", "3"][..], "lambda"),
+        (&["--lambdas", "1,2"][..], "lambdas"),
+    ] {
+        let mut args = vec!["train", "--data", data, "--out", out];
+        args.extend_from_slice(extra);
+        let err = fails(&args);
+        assert!(err.contains(field), "{extra:?}: {err}");
+    }
+}

@@ -193,12 +193,21 @@ pub struct TrainArgs {
     /// JSON file of training settings (keys as the flags, with underscores).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// bftq (one model, every budget) or ftq (penalised reward r - λc). [default: bftq]
+    /// bftq (one model, every budget), ftq (penalised reward r - λc), or
+    /// lagrange (one ftq policy per price of --lambdas, mixed at an
+    /// episode's first step so that the expected cost is the budget). [default: bftq]
     #[arg(long)]
     pub algo: Option<Algorithm>,
     /// FTQ penalty on the cost. [default: 0]
     #[arg(long)]
     pub lambda: Option<f64>,
+    /// lagrange: comma-separated prices λ (>= 0, increasing), one ftq
+    /// policy each; they should span the trade-offs of the budgets served
+    /// (0 for reward alone, up to a price at which no reward is worth a unit
+    /// of cost). Training takes one ftq run per price.
+    /// [default: 0,0.5,1,2,3,5,7,10,15,20,30,50,100]
+    #[arg(long, value_delimiter = ',')]
+    pub lambdas: Option<Vec<f64>>,
     /// Reward discount. [default: 0.98]
     #[arg(long)]
     pub gamma: Option<f64>,
@@ -220,7 +229,8 @@ pub struct TrainArgs {
     /// How the budget reaches the regressor: axis (one output per grid budget) or feature (the paper's). [default: axis]
     #[arg(long)]
     pub budget_mode: Option<BudgetMode>,
-    /// Cross-fitted targets (double Q): two folds value each other's choices. [default: false]
+    /// Cross-fitted targets (double Q): two folds value each other's
+    /// choices. [default: true with --algo lagrange, else false]
     #[arg(long)]
     pub cross_fit: Option<bool>,
     /// BFTQ: read every Q_c as the trees' mean plus this many times their

@@ -48,12 +48,16 @@ fn generate_cmd(a: GenerateArgs) -> Result<()> {
 
 /// Defaults, then the config file, then the flags.
 fn train_params(a: &TrainArgs) -> Result<TrainParams> {
-    let mut p = match &a.config {
+    let (mut p, config_keys) = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-            serde_json::from_str::<TrainParams>(&text).with_context(|| format!("{}", path.display()))?
+            let keys: Vec<String> = serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&text)
+                .map(|m| m.keys().cloned().collect())
+                .unwrap_or_default();
+            let p = serde_json::from_str::<TrainParams>(&text).with_context(|| format!("{}", path.display()))?;
+            (p, keys)
         }
-        None => TrainParams::default(),
+        None => (TrainParams::default(), Vec::new()),
     };
     macro_rules! set {
         ($($field:ident),+) => { $(if let Some(v) = a.$field.clone() { p.$field = v; })+ };
@@ -71,8 +75,21 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         cross_fit,
         cost_kappa,
         floors,
+        lambdas,
         seed
     );
+    // A Lagrangian model's defaults: the price grid, and cross-fitted
+    // targets (its prices are chosen by their own cost estimates at the
+    // first step, which plain targets make optimistic).
+    let unset = |flag: bool, key: &str| !flag && !config_keys.iter().any(|k| k == key);
+    if p.algo == Algorithm::Lagrange {
+        if unset(a.lambdas.is_some(), "lambdas") {
+            p.lambdas = crate::params::DEFAULT_LAMBDAS.to_vec();
+        }
+        if unset(a.cross_fit.is_some(), "cross_fit") {
+            p.cross_fit = true;
+        }
+    }
     if let Some(v) = a.regressor {
         p.regressor.kind = v;
     }
@@ -141,14 +158,19 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
             estimate.stage
         );
     }
-    let mut progress = TrainProgress::new(a.quiet, 1 + params.floors.len());
+    let runs = match params.algo {
+        Algorithm::Lagrange => params.lambdas.len(),
+        _ => 1 + params.floors.len(),
+    };
+    let mut progress = TrainProgress::new(a.quiet, runs);
     let model = Model::train(&batch, params, &mut progress)?;
     progress.finish();
     model.save(&a.out)?;
     if !a.quiet {
         let r = &model.info.report;
         let (reg, pred, solve) = r.split();
-        let floors_s: f64 = r.floored.iter().map(|f| f.total_s).sum();
+        let floors_s: f64 =
+            r.floored.iter().map(|f| f.total_s).sum::<f64>() + r.prices.iter().map(|f| f.total_s).sum::<f64>();
         eprintln!(
             "{}: {} model, {} iterations{}, {:.2} s (regression {:.2} s, prediction {:.2} s, hull+SOLVE {:.2} s, π/b fit {:.2} s)",
             a.out.display(),
@@ -170,7 +192,16 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
                 f.total_s
             );
         }
-        if !r.floored.is_empty() {
+        for f in &r.prices {
+            eprintln!(
+                "  price λ = {}: {} iterations{}, {:.2} s",
+                f.lambda,
+                f.iterations.len(),
+                if f.converged { " (converged)" } else { "" },
+                f.total_s
+            );
+        }
+        if !r.floored.is_empty() || !r.prices.is_empty() {
             eprintln!("  {:.2} s in all", r.total_s);
         }
     }
@@ -205,6 +236,10 @@ fn inspect_cmd(a: InspectArgs) -> Result<()> {
     if p.has_floors() {
         info["price_floors"] = serde_json::json!(p.floors());
     }
+    if !p.prices().is_empty() {
+        info["lambdas"] = serde_json::json!(p.floors());
+        info["free_actions"] = serde_json::json!(p.free_actions());
+    }
     info["file_bytes"] = serde_json::json!(std::fs::metadata(&a.model)?.len());
     info["parts"] = model_parts(p)?;
     say!("{}", serde_json::to_string_pretty(&info)?);
@@ -216,12 +251,14 @@ fn inspect_cmd(a: InspectArgs) -> Result<()> {
 /// and encoded bytes.
 fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
     use crate::policy::Kind;
+    // A part's variant: its price floor, or a Lagrangian model's price λ.
+    let key = if p.prices().is_empty() { "floor" } else { "lambda" };
     let part =
         |name: &str, floor: f64, action: Option<&str>, m: &crate::policy::BudgetModel| -> Result<serde_json::Value> {
             let f = m.forest();
             Ok(serde_json::json!({
                 "part": name,
-                "floor": floor,
+                key: floor,
                 "action": action,
                 "trees": f.trees().len(),
                 "nodes": f.node_count(),
@@ -239,6 +276,11 @@ fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
     };
     match p.kind() {
         Kind::Ftq { q, .. } => q_parts(q, 0.0, &mut parts)?,
+        Kind::Lagrange { prices } => {
+            for price in prices {
+                q_parts(&price.q, price.lambda, &mut parts)?;
+            }
+        }
         Kind::Bftq { variants } => {
             for v in variants {
                 q_parts(&v.q, v.floor, &mut parts)?;
@@ -269,7 +311,7 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
     }
     let budgets = match model.policy.algorithm() {
         Algorithm::Ftq => vec![0.0],
-        Algorithm::Bftq => a.budgets.clone(),
+        Algorithm::Bftq | Algorithm::Lagrange => a.budgets.clone(),
     };
     let results = evaluate(&model.policy, &world, &budgets, a.episodes, a.mode, a.seed)?;
     say_results(&results, a.json)?;

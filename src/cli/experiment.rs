@@ -74,15 +74,17 @@ pub struct ExperimentArgs {
     /// bftq-floors, ftq and lagrange. [default: all]
     #[arg(long, value_delimiter = ',')]
     pub methods: Option<Vec<String>>,
-    /// The suite's FTQ penalties λ (ftq and lagrange), comma-separated.
-    /// [default: 0,1,2,5,10,20,50,100]
+    /// The suite's prices λ (ftq and lagrange), comma-separated.
+    /// [default: 0,0.5,1,2,3,5,7,10,15,20,30,50,100, as `bftq train --algo lagrange`]
     #[arg(long, value_delimiter = ',')]
     pub lambdas: Option<Vec<f64>>,
     /// The suite's BFTQ methods: Q_c read as an upper bound, as `bftq
     /// train --cost-kappa`. [default: 0]
     #[arg(long)]
     pub cost_kappa: Option<f64>,
-    /// Cross-fitted targets for BFTQ and FTQ, as `bftq train --cross-fit`. [default: false]
+    /// Cross-fitted targets for every method, as `bftq train --cross-fit`.
+    /// [default: each method's `bftq train` default: true for ftq and
+    /// lagrange (trained as one Lagrangian model), false for BFTQ]
     #[arg(long)]
     pub cross_fit: Option<bool>,
     /// World JSON for fig6; default: the built-in 5x5 world.
@@ -193,6 +195,7 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.cross_fit {
         cfg.train.cross_fit = v;
+        cfg.lagrange_cross_fit = v;
     }
     cfg
 }

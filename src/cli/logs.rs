@@ -92,6 +92,9 @@ pub(super) fn ope_cmd(a: OpeArgs) -> Result<()> {
         }
     }
     let model = Model::load(&a.model)?;
+    if !model.policy.prices().is_empty() {
+        return Err(crate::eval::OpeError::Lagrange.into());
+    }
     let n_actions = model.policy.n_actions();
     let batch = read_csv(&a.data, Some(n_actions))?;
     let (logged, left_out) = read_logged_episodes(&a.data, batch.len(), n_actions)?;
@@ -173,6 +176,9 @@ pub(super) fn calibrate_cmd(a: CalibrateArgs) -> Result<()> {
         bail!("budget {b} is not a finite number >= 0");
     }
     let model = Model::load(&a.model)?;
+    if !model.policy.prices().is_empty() {
+        return Err(crate::eval::OpeError::Lagrange.into());
+    }
     let batch = read_csv(&a.data, Some(model.policy.n_actions()))?;
     if format!("{:016x}", batch.fingerprint()) == model.info.data_fingerprint {
         eprintln!(

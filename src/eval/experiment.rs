@@ -89,7 +89,7 @@ fn train(world: &World, cfg: &ExperimentConfig, run: usize, algo: Algorithm, lam
         // Price floors are BFTQ's.
         floors: match algo {
             Algorithm::Bftq => cfg.train.floors.clone(),
-            Algorithm::Ftq => Vec::new(),
+            Algorithm::Ftq | Algorithm::Lagrange => Vec::new(),
         },
         ..cfg.train.clone()
     };

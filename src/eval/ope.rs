@@ -121,6 +121,10 @@ pub enum OpeError {
     UnseenAction { action: usize },
     #[error("row {row}: a propensity must be in (0, 1], not {value}")]
     Propensity { row: usize, value: f64 },
+    #[error(
+        "a Lagrangian model cannot be evaluated off-policy yet: its first step draws the price its whole episode follows, which fitted-Q evaluation of one policy does not value; evaluate it with `bftq eval` on a world, or online"
+    )]
+    Lagrange,
     #[error(transparent)]
     Params(#[from] ParamsError),
     #[error(transparent)]
@@ -398,6 +402,9 @@ pub fn calibrate(
 
 /// The batch's states and actions fit the model, and every action is in it.
 fn check_batch(policy: &BudgetedPolicy, batch: &Batch) -> Result<(), OpeError> {
+    if !policy.prices().is_empty() {
+        return Err(OpeError::Lagrange);
+    }
     let n_actions = policy.n_actions();
     if batch.state_dim != policy.state_dim() {
         return Err(OpeError::StateDim {

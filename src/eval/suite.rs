@@ -8,16 +8,15 @@
 //! every budget from the world's start:
 //! - `bftq-fitted` and `bftq-hull`: one BFTQ model, both execution modes;
 //! - `bftq-floors`: BFTQ with price floors (`--floors`);
-//! - `ftq`: FTQ(λ) over a grid of λ, the λ picked per budget by the models'
-//!   own estimates at the start (the most estimated reward among those whose
-//!   estimated cost is within β, else the least estimated cost): what a user
-//!   without a simulator can do;
-//! - `lagrange`: the same FTQ(λ) policies mixed at the first step, the two
-//!   λ whose estimated (cost, reward) at the start bracket β on the upper
-//!   concave hull of those estimates, weighted so that the estimated cost
-//!   is β (the structure of the constrained optimum with one constraint:
-//!   a mixture of two policies greedy for r − λc). Its figures are the
-//!   mixture's, from each policy's own episodes (the means mix linearly).
+//! - `lagrange`: a Lagrangian model (`bftq train --algo lagrange`, its
+//!   FTQ(λ) policies over the grid `lambdas`, cross-fitted unless the
+//!   suite is told `--cross-fit false`), served as `bftq serve` serves it:
+//!   each episode's first step draws the price from the mixture on the
+//!   hull of the prices' estimates at the start;
+//! - `ftq`: the same FTQ(λ) policies alone, the λ picked per budget by
+//!   their own estimates at the start (the most estimated reward among
+//!   those whose estimated cost is within β, else the least estimated
+//!   cost): what a user without a simulator can do with FTQ.
 //!
 //! Per method, batch size and budget: the mean reward and cost over worlds,
 //! the mean and worst overspend (cost − β), and the mean gap to the optimum
@@ -31,7 +30,7 @@ use crate::env::{Env, World, generate};
 use crate::model::Model;
 use crate::optimum::{OptimumParams, OptimumReport, optimum};
 use crate::params::{Algorithm, TrainParams};
-use crate::policy::Mode;
+use crate::policy::{BudgetedPolicy, Mode};
 use crate::rng::Rng;
 
 /// What the suite runs.
@@ -49,6 +48,10 @@ pub struct SuiteConfig {
     pub floors: Vec<f64>,
     /// Training settings of every method (algorithm, λ and floors set per method).
     pub train: TrainParams,
+    /// Cross-fitted targets for `lagrange` and `ftq` (`bftq train --algo
+    /// lagrange`'s default); `train.cross_fit` is the BFTQ methods'.
+    #[serde(default = "yes")]
+    pub lagrange_cross_fit: bool,
     /// The LP optimum's settings (its seed is the suite's).
     pub optimum_spacing: f64,
     pub optimum_episodes: usize,
@@ -66,15 +69,20 @@ impl Default for SuiteConfig {
             transitions: vec![15_000, 100_000],
             episodes: 2000,
             budgets: vec![0.0, 0.05, 0.1, 0.2, 0.3],
-            lambdas: vec![0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0],
+            lambdas: crate::params::DEFAULT_LAMBDAS.to_vec(),
             floors: vec![1.0, 2.0, 4.0],
             train: TrainParams::default(),
+            lagrange_cross_fit: true,
             optimum_spacing: 0.25,
             optimum_episodes: 2000,
             seed: 0,
             methods: Vec::new(),
         }
     }
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The methods, in table order.
@@ -163,22 +171,24 @@ fn train(
     transitions: usize,
     seed: u64,
     algo: Algorithm,
-    lambda: f64,
     floors: &[f64],
 ) -> crate::Result<Model> {
     let batch = generate(world, transitions, seed);
+    let lagrange = algo == Algorithm::Lagrange;
     let params = TrainParams {
         algo,
-        lambda,
+        lambda: 0.0,
+        lambdas: if lagrange { cfg.lambdas.clone() } else { Vec::new() },
+        cross_fit: if lagrange {
+            cfg.lagrange_cross_fit
+        } else {
+            cfg.train.cross_fit
+        },
         seed,
         floors: floors.to_vec(),
         action_names: Some(world.action_names()),
-        // FTQ has no bound on its cost: the setting is BFTQ's.
-        cost_kappa: if algo == Algorithm::Bftq {
-            cfg.train.cost_kappa
-        } else {
-            0.0
-        },
+        // No bound on a Lagrangian model's cost: the setting is BFTQ's.
+        cost_kappa: if lagrange { 0.0 } else { cfg.train.cost_kappa },
         ..cfg.train.clone()
     };
     Model::train(&batch, params, &mut ())
@@ -200,7 +210,7 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
     let mut out = Vec::new();
     let run = |m: &str| selected(cfg).contains(&m);
     if run("bftq-fitted") || run("bftq-hull") {
-        let bftq = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &[])?;
+        let bftq = train(world, cfg, transitions, seed, Algorithm::Bftq, &[])?;
         for (name, mode) in [("bftq-fitted", Mode::Fitted), ("bftq-hull", Mode::Hull)] {
             if run(name) {
                 out.push(evaluate(
@@ -215,7 +225,7 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
         }
     }
     if run("bftq-floors") {
-        let floored = train(world, cfg, transitions, seed, Algorithm::Bftq, 0.0, &cfg.floors)?;
+        let floored = train(world, cfg, transitions, seed, Algorithm::Bftq, &cfg.floors)?;
         out.push(evaluate(
             &floored.policy,
             world,
@@ -226,141 +236,54 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
         )?);
     }
     if run("ftq") || run("lagrange") {
-        let models = ftq_models(world, cfg, transitions, seed)?;
+        let model = train(world, cfg, transitions, seed, Algorithm::Lagrange, &[])?;
         if run("ftq") {
-            out.push(ftq_by_estimates(&models, world, cfg, eval_seed)?);
+            out.push(ftq_by_estimates(&model.policy, world, cfg, eval_seed)?);
         }
         if run("lagrange") {
-            out.push(lagrange_mixture(&models, world, cfg, eval_seed)?);
+            out.push(evaluate(
+                &model.policy,
+                world,
+                &cfg.budgets,
+                cfg.episodes,
+                Mode::Fitted,
+                eval_seed,
+            )?);
         }
     }
     Ok(out)
 }
 
-/// One FTQ model per λ with its own estimates at the start (reward, cost).
-fn ftq_models(
-    world: &World,
-    cfg: &SuiteConfig,
-    transitions: usize,
-    seed: u64,
-) -> crate::Result<Vec<(f64, f64, Model)>> {
-    let mut ftq = Vec::new();
-    for &lambda in &cfg.lambdas {
-        let model = train(world, cfg, transitions, seed, Algorithm::Ftq, lambda, &[])?;
-        let d = model.policy.act(&world.start, 0.0, Mode::Fitted, &mut Rng::new(0))?;
-        ftq.push((d.expected_reward, d.expected_cost, model));
-    }
-    Ok(ftq)
-}
-
-/// Lagrangian mixture: per budget, the two λ whose estimated (cost, reward)
-/// at the start are the ends of the hull's segment at β, mixed at the first
-/// step so that the estimated cost is β.
-fn lagrange_mixture(
-    ftq: &[(f64, f64, Model)],
-    world: &World,
-    cfg: &SuiteConfig,
-    eval_seed: u64,
-) -> crate::Result<Vec<BudgetResult>> {
-    let estimates: Vec<(f64, f64)> = ftq.iter().map(|m| (m.1, m.0)).collect();
-    let mut out = Vec::new();
-    for &budget in &cfg.budgets {
-        // Each end's episodes from a stream of its own, so that the two
-        // ends' means are independent estimates.
-        let mut ends = Vec::new();
-        for (k, w) in lagrange_weights(&estimates, budget) {
-            let seed = Rng::stream(eval_seed, 1 + k as u64).next_u64();
-            let mut e = evaluate(&ftq[k].2.policy, world, &[budget], cfg.episodes, Mode::Fitted, seed)?;
-            if let Some(e) = e.pop() {
-                ends.push((e, w));
-            }
-        }
-        let ends: Vec<(&BudgetResult, f64)> = ends.iter().map(|(e, w)| (e, *w)).collect();
-        let Some(mut r) = mixed(&ends) else {
-            return Err(invalid("lambdas", "the suite needs at least one λ"));
-        };
-        r.budget = budget;
-        out.push(r);
-    }
-    Ok(out)
-}
-
-/// The first-step mixture of Lagrangian policies at `budget`: from each
-/// λ's estimated (cost, reward) at the start, SOLVE on their upper concave
-/// hull (the two policies whose segment holds β, weighted so that the
-/// estimated cost is β; the cheapest alone when none is within β, the
-/// most rewarding alone past the hull). `(index, weight)` pairs.
-fn lagrange_weights(estimates: &[(f64, f64)], budget: f64) -> Vec<(usize, f64)> {
-    use crate::hull::{Hull, Point};
-    let mut points: Vec<Point> = estimates
-        .iter()
-        .enumerate()
-        .map(|(k, &(q_c, q_r))| Point {
-            q_c,
-            q_r,
-            action: k,
-            budget: 0.0,
-        })
-        .collect();
-    let hull = Hull::build(&mut points);
-    if hull.is_empty() {
-        return Vec::new();
-    }
-    let mix = hull.solve(budget);
-    mix.ends()
-        .into_iter()
-        .map(|(p, w)| (p.action, w))
-        .filter(|e| e.1 > 0.0)
-        .collect()
-}
-
-/// The statistics of the mixture that plays `ends[i]`'s policy with
-/// probability `w_i` (the weights sum to 1), from each policy's own
-/// episodes at the same budget: the means and the fraction over budget mix
-/// linearly; the standard deviations are those of one mixed episode (the
-/// law of total variance); the confidence half-widths are those of the
-/// mixed means, `sqrt(sum (w_i ci_i)^2)`, the ends' episodes being
-/// independent.
-fn mixed(ends: &[(&BudgetResult, f64)]) -> Option<BudgetResult> {
-    let first = ends.first()?.0;
-    let mix = |f: &dyn Fn(&BudgetResult) -> f64| ends.iter().map(|(e, w)| w * f(e)).sum::<f64>();
-    let (reward_mean, cost_mean) = (mix(&|e| e.reward_mean), mix(&|e| e.cost_mean));
-    let var = |mean: f64, m: &dyn Fn(&BudgetResult) -> f64, s: &dyn Fn(&BudgetResult) -> f64| {
-        (mix(&|e| s(e) * s(e) + m(e) * m(e)) - mean * mean).max(0.0)
-    };
-    let half_width =
-        |ci: &dyn Fn(&BudgetResult) -> f64| ends.iter().map(|(e, w)| (w * ci(e)).powi(2)).sum::<f64>().sqrt();
-    Some(BudgetResult {
-        budget: first.budget,
-        reward_mean,
-        cost_mean,
-        reward_std: var(reward_mean, &|e| e.reward_mean, &|e| e.reward_std).sqrt(),
-        cost_std: var(cost_mean, &|e| e.cost_mean, &|e| e.cost_std).sqrt(),
-        episodes: ends.iter().map(|(e, _)| e.episodes).sum(),
-        reward_ci95: half_width(&|e| e.reward_ci95),
-        cost_ci95: half_width(&|e| e.cost_ci95),
-        length_mean: mix(&|e| e.length_mean),
-        over_budget_fraction: mix(&|e| e.over_budget_fraction),
-    })
-}
-
-/// FTQ: each λ's own estimates at the start pick the λ of each budget.
+/// FTQ: each price of a Lagrangian model played alone, the price of each
+/// budget picked by the prices' own estimates at the start.
 fn ftq_by_estimates(
-    ftq: &[(f64, f64, Model)],
+    lagrange: &BudgetedPolicy,
     world: &World,
     cfg: &SuiteConfig,
     eval_seed: u64,
 ) -> crate::Result<Vec<BudgetResult>> {
+    let mut ftq = Vec::new();
+    for price in lagrange.prices() {
+        let policy = BudgetedPolicy::ftq(
+            lagrange.state_dim(),
+            lagrange.action_names().to_vec(),
+            price.lambda,
+            price.q.clone(),
+        )
+        .map_err(|e| invalid("lambdas", &e))?;
+        let d = policy.act(&world.start, 0.0, Mode::Fitted, &mut Rng::new(0))?;
+        ftq.push((d.expected_reward, d.expected_cost, policy));
+    }
     let mut picked = Vec::new();
     for &budget in &cfg.budgets {
         let within = ftq.iter().filter(|m| m.1 <= budget).max_by(|a, b| a.0.total_cmp(&b.0));
         let cheapest = || ftq.iter().min_by(|a, b| a.1.total_cmp(&b.1));
-        let Some((_, _, model)) = within.or_else(cheapest) else {
+        let Some((_, _, policy)) = within.or_else(cheapest) else {
             return Err(invalid("lambdas", "the suite needs at least one λ"));
         };
         // FTQ ignores the budget: the same episodes at any budget, with the
         // fraction over this one.
-        let mut r = evaluate(&model.policy, world, &[budget], cfg.episodes, Mode::Fitted, eval_seed)?;
+        let mut r = evaluate(policy, world, &[budget], cfg.episodes, Mode::Fitted, eval_seed)?;
         picked.extend(r.pop());
     }
     Ok(picked)
@@ -540,47 +463,6 @@ mod tests {
         cfg.methods = vec!["bftq-hul".into()];
         let e = suite(&cfg, &mut |_, _| {}).expect_err("refused").to_string();
         assert!(e.contains("methods") && e.contains("bftq-hul"), "{e}");
-    }
-
-    #[test]
-    fn the_lagrangian_mixture_meets_the_budget_on_the_hull_of_the_estimates() {
-        // (cost, reward) of λ = 0, 1, 10, 5: the last lies below the chord
-        // from (0, 0) to (0.25, 0.6) (0.3 at cost 0.125) and never plays.
-        let est = [(0.5, 0.9), (0.25, 0.6), (0.0, 0.0), (0.125, 0.1)];
-        assert_eq!(lagrange_weights(&est, 0.125), [(2, 0.5), (1, 0.5)]);
-        assert_eq!(lagrange_weights(&est, 0.375), [(1, 0.5), (0, 0.5)]);
-        assert_eq!(lagrange_weights(&est, 0.25), [(1, 1.0)]);
-        assert_eq!(lagrange_weights(&est, 1.0), [(0, 1.0)]);
-        // Nothing within the budget: the cheapest alone.
-        assert_eq!(lagrange_weights(&[(0.2, 0.5), (0.4, 0.7)], 0.1), [(0, 1.0)]);
-    }
-
-    #[test]
-    fn a_mixture_of_two_policies_has_their_mixed_means_and_the_total_variance() {
-        let end = |cost_mean: f64, cost_std: f64, reward_mean: f64, over: f64| BudgetResult {
-            budget: 0.1,
-            reward_mean,
-            cost_mean,
-            reward_std: 0.0,
-            cost_std,
-            episodes: 100,
-            reward_ci95: 0.0,
-            cost_ci95: 1.96 * cost_std / 10.0,
-            length_mean: 2.0,
-            over_budget_fraction: over,
-        };
-        // Half the episodes never pay, half pay 1 one time in two: a
-        // mixed episode pays 1 one time in four, variance 1/4 * 3/4.
-        let (a, b) = (end(0.0, 0.0, 0.2, 0.0), end(0.5, 0.5, 0.6, 0.5));
-        let m = mixed(&[(&a, 0.5), (&b, 0.5)]).expect("two ends");
-        assert_eq!((m.cost_mean, m.reward_mean, m.over_budget_fraction), (0.25, 0.4, 0.25));
-        assert!((m.cost_std - 0.1875f64.sqrt()).abs() < 1e-12, "{}", m.cost_std);
-        // The reward's variance is its means' spread alone: 0.04.
-        assert!((m.reward_std - 0.2).abs() < 1e-12, "{}", m.reward_std);
-        // The mean's half-width: half of b's (a's is 0), 0.5 * 1.96 * 0.5 / 10.
-        assert!((m.cost_ci95 - 0.049).abs() < 1e-12, "{}", m.cost_ci95);
-        assert_eq!((m.episodes, m.budget), (200, 0.1));
-        assert!(mixed(&[]).is_none());
     }
 
     #[test]

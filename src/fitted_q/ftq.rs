@@ -8,10 +8,10 @@
 use std::time::Instant;
 
 use super::iterate::iterate;
-use super::{ByAction, Observer, TrainReport};
+use super::{ByAction, Observer, PriceReport, TrainReport};
 use crate::dataset::Batch;
 use crate::params::ValidTrainParams;
-use crate::policy::{FTQ_GRID, QFunctions, greedy};
+use crate::policy::{FTQ_GRID, Price, QFunctions, greedy};
 
 pub(super) fn train(
     batch: &Batch,
@@ -19,10 +19,55 @@ pub(super) fn train(
     params: &ValidTrainParams,
     obs: &mut dyn Observer,
 ) -> (QFunctions, TrainReport) {
+    let by_action = ByAction::new(batch, n_actions);
+    train_at(batch, n_actions, &by_action, params, params.get().lambda, obs)
+}
+
+/// A Lagrangian model's prices: FTQ(λ) at each λ of the settings, in
+/// order, with the same seed. The report's iterations are the first
+/// price's; `prices` has the others'.
+pub(super) fn train_prices(
+    batch: &Batch,
+    n_actions: usize,
+    params: &ValidTrainParams,
+    obs: &mut dyn Observer,
+) -> (Vec<Price>, TrainReport) {
+    let started = Instant::now();
+    let by_action = ByAction::new(batch, n_actions);
+    let mut prices = Vec::new();
+    let mut report = TrainReport::default();
+    for (i, &lambda) in params.get().lambdas.iter().enumerate() {
+        if i > 0 {
+            obs.variant(&format!("price λ = {lambda}"));
+        }
+        let (q, r) = train_at(batch, n_actions, &by_action, params, lambda, obs);
+        if i == 0 {
+            report = r;
+        } else {
+            report.prices.push(PriceReport {
+                lambda,
+                iterations: r.iterations,
+                converged: r.converged,
+                total_s: r.total_s,
+            });
+        }
+        prices.push(Price { lambda, q });
+    }
+    report.total_s = started.elapsed().as_secs_f64();
+    (prices, report)
+}
+
+fn train_at(
+    batch: &Batch,
+    n_actions: usize,
+    by_action: &ByAction,
+    params: &ValidTrainParams,
+    lambda: f64,
+    obs: &mut dyn Observer,
+) -> (QFunctions, TrainReport) {
     let started = Instant::now();
     let p = params.get();
-    let (gamma, gamma_c, lambda) = (p.gamma, p.gamma_c, p.lambda);
-    let by_action = ByAction::new(batch, n_actions);
+    let (gamma, gamma_c) = (p.gamma, p.gamma_c);
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
         let blocks = select
             .chunks_exact(n_actions * 2)
@@ -33,7 +78,7 @@ pub(super) fn train(
             targets[2 * i + 1] += gamma_c * value[2 * a + 1];
         }
     };
-    let (q, mut report) = iterate(batch, n_actions, &by_action, &FTQ_GRID, params, obs, &bootstrap);
+    let (q, mut report) = iterate(batch, n_actions, by_action, &FTQ_GRID, params, obs, &bootstrap);
     report.total_s = started.elapsed().as_secs_f64();
     (q, report)
 }

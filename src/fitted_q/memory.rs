@@ -43,7 +43,7 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     let f64s = 8.0;
     let k = match p.algo {
         Algorithm::Bftq => params.grid().len() as f64,
-        Algorithm::Ftq => 1.0,
+        Algorithm::Ftq | Algorithm::Lagrange => 1.0,
     };
     let threads = rayon::current_num_threads() as f64;
     let trees = p.regressor.trees as f64;
@@ -77,7 +77,12 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     } else {
         0.0
     };
-    let variants = 1.0 + p.floors.len() as f64;
+    // BFTQ's floor variants, or a Lagrangian model's prices, trained one
+    // after the other.
+    let variants = match p.algo {
+        Algorithm::Lagrange => p.lambdas.len().max(1) as f64,
+        _ => 1.0 + p.floors.len() as f64,
+    };
     // The batch as read, and its rows grouped by action.
     let data = n * (2.0 * d * f64s + 3.0 * f64s + 1.0) + n * (d * f64s + f64s);
     let targets = n * 2.0 * k * f64s;

@@ -1,4 +1,5 @@
-//! The trainers: Budgeted Fitted-Q (paper §4, Algorithm 2) and FTQ(λ) (§3).
+//! The trainers: Budgeted Fitted-Q (paper §4, Algorithm 2), FTQ(λ) (§3),
+//! and the Lagrangian mixture (one FTQ(λ) per price).
 //!
 //! Both iterate: compute Bellman targets on the batch from the current
 //! Q-functions, refit the Q-functions, until the targets stop moving or the
@@ -15,11 +16,11 @@ mod memory;
 mod report;
 
 pub use memory::{MemoryEstimate, estimate as estimate_memory};
-pub use report::{FloorReport, IterationReport, Observer, TrainReport};
+pub use report::{FloorReport, IterationReport, Observer, PriceReport, TrainReport};
 
 use crate::dataset::Batch;
 use crate::params::{Algorithm, ValidTrainParams};
-use crate::policy::BudgetedPolicy;
+use crate::policy::{BudgetedPolicy, free_in_batch};
 use crate::regressor::Rows;
 
 /// What a training run produces: the policy it fitted and how it went.
@@ -97,6 +98,17 @@ pub fn train(
             let (q, report) = ftq::train(batch, n_actions, params, observer);
             (
                 BudgetedPolicy::ftq(batch.state_dim, action_names, params.get().lambda, q),
+                report,
+            )
+        }
+        Algorithm::Lagrange => {
+            let (prices, report) = ftq::train_prices(batch, n_actions, params, observer);
+            let free = free_in_batch(
+                n_actions,
+                batch.actions.iter().copied().zip(batch.costs.iter().copied()),
+            );
+            (
+                BudgetedPolicy::lagrange(batch.state_dim, action_names, prices, free),
                 report,
             )
         }

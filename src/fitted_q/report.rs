@@ -36,6 +36,19 @@ pub struct TrainReport {
     /// the plain policy's, but for `total_s`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub floored: Vec<FloorReport>,
+    /// A Lagrangian model: the runs of its prices after the first, in
+    /// order (the fields above are the first price's, but for `total_s`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prices: Vec<PriceReport>,
+}
+
+/// The run of one price of a Lagrangian model.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PriceReport {
+    pub lambda: f64,
+    pub iterations: Vec<IterationReport>,
+    pub converged: bool,
+    pub total_s: f64,
 }
 
 /// The run of one price-floor variant.
@@ -67,7 +80,8 @@ pub trait Observer {
     /// A named stage begins (e.g. fitting the policies).
     fn stage(&mut self, _name: &str) {}
     /// The training of another variant of the policy begins (a price
-    /// floor); its iterations follow, counted from 1.
+    /// floor, or a Lagrangian model's next price); its iterations follow,
+    /// counted from 1.
     fn variant(&mut self, _name: &str) {}
 }
 

@@ -7,7 +7,7 @@ use postcard::ser_flavors;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::record::{Record, RecordRef};
+use super::record::{LagrangeTail, Record, RecordRef, TailRef};
 use crate::dataset::Summary;
 use crate::fitted_q::TrainReport;
 use crate::hash::{Fnv64, fnv1a64};
@@ -22,8 +22,10 @@ const MAGIC: &[u8; 8] = b"BFTQMODL";
 /// it instead of serving its plain policy alone. One whose Q_c is read as
 /// an upper bound (`cost_kappa` > 0 in its settings) as format 3: format
 /// 2's layout (the variants may be none), which a build that does not know
-/// the bound refuses instead of serving the mean.
-pub const FORMAT_VERSION: u32 = 3;
+/// the bound refuses instead of serving the mean. A Lagrangian model as
+/// format 4: the record of its first price, then its other prices and its
+/// free actions.
+pub const FORMAT_VERSION: u32 = 4;
 const HEADER: usize = 8 + 4 + 8;
 
 /// A model file that cannot be written or read.
@@ -91,10 +93,12 @@ impl Model {
             source,
         };
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
-        let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
-        let version = if self.info.params.cost_kappa > 0.0 {
+        let (record, tail) = RecordRef::of(&self.policy, self.info.params.lambda);
+        let version = if matches!(tail, TailRef::Lagrange(_)) {
+            4
+        } else if self.info.params.cost_kappa > 0.0 {
             3
-        } else if floored.is_empty() {
+        } else if tail.is_empty() {
             1
         } else {
             2
@@ -104,7 +108,7 @@ impl Model {
         let floored_len = if version == 1 {
             0
         } else {
-            size(postcard::serialize_with_flavor(floored, ser_flavors::Size::default()))?
+            size(postcard::serialize_with_flavor(&tail, ser_flavors::Size::default()))?
         };
         let payload_len = 8 + info.len() + record_len + floored_len;
         let mut w = std::io::BufWriter::with_capacity(1 << 16, w);
@@ -122,7 +126,7 @@ impl Model {
         // writer keeps the I/O error to report.
         let mut serialized = postcard::to_io(&record, &mut payload).map(|_| ());
         if serialized.is_ok() && version > 1 {
-            serialized = postcard::to_io(floored, &mut payload).map(|_| ());
+            serialized = postcard::to_io(&tail, &mut payload).map(|_| ());
         }
         if let Err(e) = serialized {
             return Err(match payload.error.take() {
@@ -237,8 +241,12 @@ impl Model {
         }
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
         let (record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
-        let mut floored = Vec::new();
-        if version >= 2 {
+        let (mut floored, mut lagrange) = (Vec::new(), None);
+        if version == 4 {
+            let tail: LagrangeTail;
+            (tail, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            lagrange = Some(tail);
+        } else if version >= 2 {
             (floored, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
             if floored.is_empty() && version == 2 {
                 return Err(corrupt("format 2 without price floors".into()));
@@ -251,7 +259,10 @@ impl Model {
             path: path.clone(),
             reason,
         };
-        let policy = record.into_policy(floored).map_err(invalid)?.with_cost_kappa(kappa);
+        let policy = record
+            .into_policy(floored, lagrange)
+            .map_err(invalid)?
+            .with_cost_kappa(kappa);
         let model = Model { info, policy };
         model.validate().map_err(invalid)?;
         Ok(model)
@@ -272,10 +283,10 @@ impl Model {
             hash: Fnv64::default(),
             error: None,
         };
-        let (record, floored) = RecordRef::of(&self.policy, self.info.params.lambda);
+        let (record, tail) = RecordRef::of(&self.policy, self.info.params.lambda);
         postcard::to_io(&record, &mut h).map_err(encode)?;
-        if !floored.is_empty() {
-            postcard::to_io(floored, &mut h).map_err(encode)?;
+        if !tail.is_empty() {
+            postcard::to_io(&tail, &mut h).map_err(encode)?;
         }
         let mut h = h.hash;
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
@@ -292,7 +303,7 @@ impl Model {
             return Err("the policy's algorithm differs from the training settings".into());
         }
         let grid_ok = match p.algorithm() {
-            Algorithm::Ftq => true,
+            Algorithm::Ftq | Algorithm::Lagrange => true,
             Algorithm::Bftq => {
                 params.budget_steps >= 2
                     && params.budget_max.is_finite()
@@ -307,6 +318,14 @@ impl Model {
         let kappa = params.cost_kappa;
         if !(kappa.is_finite() && (0.0..=100.0).contains(&kappa)) || (kappa > 0.0 && params.algo != Algorithm::Bftq) {
             return Err(format!("cost_kappa {kappa} is not a BFTQ setting in [0, 100]"));
+        }
+        params.check_lambdas().map_err(|e| e.to_string())?;
+        let lambdas = p.prices().iter().map(|p| p.lambda).collect::<Vec<_>>();
+        if lambdas != params.lambdas {
+            return Err(format!(
+                "the policy's prices {lambdas:?} differ from the training settings' {:?}",
+                params.lambdas
+            ));
         }
         let floors = p.variants().iter().skip(1).map(|v| v.floor).collect::<Vec<_>>();
         if floors != params.floors {

@@ -11,12 +11,14 @@
 //! | pi_b | none | the plain policy's π and b |
 //!
 //! Format 2 appends the price-floor variants (`Vec<Variant>`), which a
-//! build that does not know floors refuses.
+//! build that does not know floors refuses. Format 4 is a Lagrangian
+//! model: algorithm `lagrange`, `lambda` and `q` its first price's, no
+//! π and b, then [`LagrangeTail`] (its other prices and the free actions).
 
 use serde::{Deserialize, Serialize};
 
 use crate::params::Algorithm;
-use crate::policy::{BudgetModel, BudgetedPolicy, FTQ_GRID, Kind, QFunctions, Variant};
+use crate::policy::{BudgetModel, BudgetedPolicy, FTQ_GRID, Kind, Price, QFunctions, Variant};
 
 /// The record being written, borrowed from a policy.
 #[derive(Debug, Serialize)]
@@ -42,13 +44,69 @@ pub(super) struct Record {
     pi_b: Option<BudgetModel>,
 }
 
+/// What follows the record: nothing (formats 1 and 3 without floors), the
+/// price-floor variants (formats 2 and 3), or a Lagrangian model's tail
+/// (format 4).
+#[derive(Debug)]
+pub(super) enum TailRef<'a> {
+    Variants(&'a [Variant]),
+    Lagrange(LagrangeTailRef<'a>),
+}
+
+/// A Lagrangian model's prices after the first, and the actions a zero
+/// budget may play.
+#[derive(Debug, Serialize)]
+pub(super) struct LagrangeTailRef<'a> {
+    prices: &'a [Price],
+    free: &'a [bool],
+}
+
+/// [`LagrangeTailRef`] as read.
+#[derive(Debug, Deserialize)]
+pub(super) struct LagrangeTail {
+    prices: Vec<Price>,
+    free: Vec<bool>,
+}
+
+impl TailRef<'_> {
+    /// True when nothing follows the record.
+    pub(super) fn is_empty(&self) -> bool {
+        matches!(self, TailRef::Variants(v) if v.is_empty())
+    }
+}
+
+/// The tail's bytes are its content's, with no tag: the format version
+/// says which it is.
+impl Serialize for TailRef<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            TailRef::Variants(v) => v.serialize(s),
+            TailRef::Lagrange(l) => l.serialize(s),
+        }
+    }
+}
+
 impl<'a> RecordRef<'a> {
     /// The record of `policy`; `lambda` is the training settings' λ (a BFTQ
     /// policy has none of its own, but its record keeps the field).
-    pub(super) fn of(policy: &'a BudgetedPolicy, lambda: f64) -> (Self, &'a [Variant]) {
-        let (lambda, q, pi_b, floored) = match policy.kind() {
-            Kind::Ftq { lambda, q } => (*lambda, q, None, &[][..]),
-            Kind::Bftq { variants } => (lambda, &variants[0].q, Some(&variants[0].pi_b), &variants[1..]),
+    pub(super) fn of(policy: &'a BudgetedPolicy, lambda: f64) -> (Self, TailRef<'a>) {
+        let (lambda, q, pi_b, tail) = match policy.kind() {
+            Kind::Ftq { lambda, q } => (*lambda, q, None, TailRef::Variants(&[])),
+            Kind::Bftq { variants } => (
+                lambda,
+                &variants[0].q,
+                Some(&variants[0].pi_b),
+                TailRef::Variants(&variants[1..]),
+            ),
+            Kind::Lagrange { prices } => (
+                prices[0].lambda,
+                &prices[0].q,
+                None,
+                TailRef::Lagrange(LagrangeTailRef {
+                    prices: &prices[1..],
+                    free: policy.free_actions(),
+                }),
+            ),
         };
         let record = RecordRef {
             algorithm: policy.algorithm(),
@@ -59,13 +117,36 @@ impl<'a> RecordRef<'a> {
             q,
             pi_b,
         };
-        (record, floored)
+        (record, tail)
     }
 }
 
 impl Record {
     /// The policy of a record and the variants read after it.
-    pub(super) fn into_policy(self, floored: Vec<Variant>) -> Result<BudgetedPolicy, String> {
+    pub(super) fn into_policy(
+        self,
+        floored: Vec<Variant>,
+        lagrange: Option<LagrangeTail>,
+    ) -> Result<BudgetedPolicy, String> {
+        match (self.algorithm, lagrange) {
+            (Algorithm::Lagrange, None) => return Err("a Lagrangian model without its prices".into()),
+            (Algorithm::Lagrange, Some(_)) if self.pi_b.is_some() || !floored.is_empty() => {
+                return Err("a Lagrangian model with a π and b or price floors".into());
+            }
+            (Algorithm::Lagrange, Some(_)) if self.grid != FTQ_GRID => {
+                return Err("a Lagrangian model with a budget grid".into());
+            }
+            (Algorithm::Lagrange, Some(tail)) => {
+                let first = Price {
+                    lambda: self.lambda,
+                    q: self.q,
+                };
+                let prices = std::iter::once(first).chain(tail.prices).collect();
+                return BudgetedPolicy::lagrange(self.state_dim, self.action_names, prices, tail.free);
+            }
+            (_, Some(_)) => return Err(format!("a {} model with Lagrangian prices", self.algorithm)),
+            (_, None) => {}
+        }
         match (self.algorithm, self.pi_b) {
             (Algorithm::Ftq, _) if self.grid != FTQ_GRID => Err("an FTQ model with a budget grid".into()),
             (Algorithm::Ftq, None) if floored.is_empty() => {
@@ -84,6 +165,7 @@ impl Record {
                 let variants = std::iter::once(plain).chain(floored).collect();
                 BudgetedPolicy::bftq(self.state_dim, self.action_names, self.grid, variants)
             }
+            (Algorithm::Lagrange, _) => Err("a Lagrangian model without its prices".into()),
         }
     }
 }

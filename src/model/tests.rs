@@ -218,7 +218,7 @@ fn the_fingerprint_hashes_the_encoded_policy_settings_and_data() {
         let (record, floored) = RecordRef::of(&m.policy, m.info.params.lambda);
         let mut bytes = postcard::to_stdvec(&record).expect("encodes");
         if !floored.is_empty() {
-            bytes.extend(postcard::to_stdvec(floored).expect("encodes"));
+            bytes.extend(postcard::to_stdvec(&floored).expect("encodes"));
         }
         bytes.extend(postcard::to_stdvec(&m.info.params).expect("encodes"));
         bytes.extend(m.info.data_fingerprint.as_bytes());
@@ -282,4 +282,72 @@ fn a_record_without_a_leaf_cap_reads_as_a_model_without_one() {
     assert_eq!(config.regressor.policy_max_leaves, None);
     let valid = config.check().expect("valid");
     assert_eq!(valid.forest().for_policy().get().max_leaves, 64);
+}
+
+fn lagrange_model(lambdas: Vec<f64>) -> Model {
+    model_of(TrainParams {
+        algo: crate::params::Algorithm::Lagrange,
+        lambdas,
+        ..TrainParams::default()
+    })
+}
+
+#[test]
+fn a_lagrangian_model_is_a_format_4_file_and_comes_back_whole() {
+    let m = lagrange_model(vec![0.0, 2.0, 20.0]);
+    let bytes = m.to_bytes().expect("encodes");
+    assert_eq!(u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]), 4);
+    let back = Model::from_bytes(&bytes, "m").expect("loads");
+    assert_eq!(back, m);
+    assert_eq!(back.policy.floors(), vec![0.0, 2.0, 20.0]);
+    // Fig. 3's a0 costs 2 from s1, a1 costs from s0 and s1: none is free.
+    assert_eq!(back.policy.free_actions(), &[false, false]);
+    assert_eq!(back.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+    assert_ne!(
+        m.fingerprint().expect("fp"),
+        lagrange_model(vec![0.0, 2.0, 30.0]).fingerprint().expect("fp")
+    );
+    // The fingerprint covers the prices after the first and the free actions.
+    let (record, tail) = RecordRef::of(&m.policy, m.info.params.lambda);
+    let mut hashed = postcard::to_stdvec(&record).expect("encodes");
+    hashed.extend(postcard::to_stdvec(&tail).expect("encodes"));
+    hashed.extend(postcard::to_stdvec(&m.info.params).expect("encodes"));
+    hashed.extend(m.info.data_fingerprint.as_bytes());
+    assert_eq!(m.fingerprint().expect("fp"), format!("{:016x}", fnv1a64(&hashed)));
+    // The settings and the prices must agree.
+    let mut other = m.clone();
+    other.info.params.lambdas = vec![0.0, 2.0, 25.0];
+    let e = Model::from_bytes(&other.to_bytes().expect("encodes"), "m").expect_err("refused");
+    assert!(e.to_string().contains("prices"), "{e}");
+    // Read as an older format, the record says lagrange without its prices.
+    let mut older = bytes.clone();
+    older[8..12].copy_from_slice(&1u32.to_le_bytes());
+    let payload = older.len() - 8;
+    let sum = fnv1a64(&older[20..payload]).to_le_bytes();
+    older[payload..].copy_from_slice(&sum);
+    let e = Model::from_bytes(&older, "m").expect_err("refused");
+    assert!(
+        matches!(e, ModelError::Corrupt { .. } | ModelError::Invalid { .. }),
+        "{e}"
+    );
+    // Prices are refused out of order, in training as in a file.
+    let bad = TrainParams {
+        algo: crate::params::Algorithm::Lagrange,
+        lambdas: vec![2.0, 1.0],
+        ..TrainParams::default()
+    };
+    assert!(bad.check().expect_err("refused").to_string().contains("lambdas"));
+    for (algo, lambdas, lambda) in [
+        (crate::params::Algorithm::Lagrange, vec![], 0.0),
+        (crate::params::Algorithm::Lagrange, vec![1.0], 3.0),
+        (crate::params::Algorithm::Bftq, vec![1.0], 0.0),
+    ] {
+        let p = TrainParams {
+            algo,
+            lambdas,
+            lambda,
+            ..TrainParams::default()
+        };
+        assert!(p.check().is_err(), "{algo}");
+    }
 }

@@ -16,6 +16,11 @@ pub enum Algorithm {
     Bftq,
     /// Fitted-Q on the penalised reward `r - λ c` (paper §3), greedy.
     Ftq,
+    /// A Lagrangian mixture: one FTQ(λ) policy per price of `lambdas`, each
+    /// with its own Q_r and Q_c; an episode's first step mixes the two
+    /// prices whose estimated (cost, reward) at its state bracket the budget
+    /// on their upper concave hull, and the episode follows the price drawn.
+    Lagrange,
 }
 
 /// How the budget reaches the Q-function regressors.
@@ -30,7 +35,7 @@ pub enum BudgetMode {
     Axis,
 }
 
-kebab_enum_str!(Algorithm, Bftq => "bftq", Ftq => "ftq");
+kebab_enum_str!(Algorithm, Bftq => "bftq", Ftq => "ftq", Lagrange => "lagrange");
 kebab_enum_str!(BudgetMode, Feature => "feature", Axis => "axis");
 
 /// Everything a training run takes, as a user gives it (flags or a JSON
@@ -74,6 +79,10 @@ pub struct TrainParams {
     /// within the budget. Empty (the default): the paper's BFTQ alone.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub floors: Vec<f64>,
+    /// Lagrange only: the prices λ, one FTQ(λ) policy each (finite, >= 0,
+    /// increasing). Left out of the record when empty (every other model).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lambdas: Vec<f64>,
     pub regressor: ForestParams,
     pub seed: u64,
     /// Number of actions (default: the largest index in the batch + 1).
@@ -101,6 +110,7 @@ impl Default for TrainParams {
             cross_fit: false,
             cost_kappa: 0.0,
             floors: Vec::new(),
+            lambdas: Vec::new(),
             regressor: ForestParams::default(),
             seed: 0,
             actions: None,
@@ -117,6 +127,14 @@ fn is_zero(v: &f64) -> bool {
 
 /// The most price floors a model may have beside its plain policy.
 pub const MAX_FLOORS: usize = 16;
+
+/// The most prices of a Lagrangian model.
+pub const MAX_LAMBDAS: usize = 64;
+
+/// The prices `bftq train --algo lagrange` trains when none are given: from
+/// 0 (reward alone) to 100 (a unit of cost outweighs any reward below 100),
+/// closer together where a world's trade-offs usually turn.
+pub const DEFAULT_LAMBDAS: [f64; 13] = [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0, 100.0];
 
 /// [`TrainParams`] that passed [`TrainParams::check`], with the budget grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -160,7 +178,18 @@ impl TrainParams {
         finite_in("tolerance", self.tolerance, 0.0, f64::MAX, "a finite number >= 0")?;
         finite_in("cost_kappa", self.cost_kappa, 0.0, 100.0, "a number in [0, 100]")?;
         if self.cost_kappa > 0.0 && self.algo != Algorithm::Bftq {
-            return Err(ParamsError::new("cost_kappa", "0 with FTQ", self.cost_kappa));
+            return Err(ParamsError::new(
+                "cost_kappa",
+                "0 unless the algorithm is bftq",
+                self.cost_kappa,
+            ));
+        }
+        if self.lambda != 0.0 && self.algo == Algorithm::Lagrange {
+            return Err(ParamsError::new(
+                "lambda",
+                "0 with lagrange (its prices are `lambdas`)",
+                self.lambda,
+            ));
         }
         if let Some(a) = self.actions
             && !(1..=1000).contains(&a)
@@ -184,6 +213,7 @@ impl TrainParams {
             }
         }
         self.check_floors()?;
+        self.check_lambdas()?;
         let forest = self.regressor.check()?;
         let grid = budget_grid(self.budget_max, self.budget_steps);
         Ok(ValidTrainParams {
@@ -202,7 +232,11 @@ impl TrainParams {
         }
         let list = || self.floors.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
         if self.algo != Algorithm::Bftq {
-            return Err(ParamsError::new("floors", "no price floor with FTQ", list()));
+            return Err(ParamsError::new(
+                "floors",
+                "no price floor unless the algorithm is bftq",
+                list(),
+            ));
         }
         if self.floors.len() > MAX_FLOORS
             || self.floors.iter().any(|f| !(f.is_finite() && *f > 0.0))
@@ -211,6 +245,36 @@ impl TrainParams {
             return Err(ParamsError::new(
                 "floors",
                 "at most 16 finite numbers > 0, increasing",
+                list(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl TrainParams {
+    /// Checks the prices of a Lagrangian model (also of a model read from a
+    /// file): some, with that algorithm only.
+    pub(crate) fn check_lambdas(&self) -> Result<(), ParamsError> {
+        let list = || self.lambdas.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
+        if self.algo != Algorithm::Lagrange {
+            return match self.lambdas.is_empty() {
+                true => Ok(()),
+                false => Err(ParamsError::new(
+                    "lambdas",
+                    "no prices unless the algorithm is lagrange",
+                    list(),
+                )),
+            };
+        }
+        if self.lambdas.is_empty()
+            || self.lambdas.len() > MAX_LAMBDAS
+            || self.lambdas.iter().any(|l| !(l.is_finite() && *l >= 0.0))
+            || self.lambdas.windows(2).any(|w| w[0] >= w[1])
+        {
+            return Err(ParamsError::new(
+                "lambdas",
+                "1 to 64 finite numbers >= 0, increasing",
                 list(),
             ));
         }

@@ -56,19 +56,20 @@ impl BudgetedPolicy {
         rng: &mut Rng,
     ) -> Result<Decision, PolicyError> {
         self.check(state, budget)?;
-        let count = self.variants().len().max(1);
+        let count = self.floors().len();
         if let Some(v) = variant.filter(|v| v.index() >= count) {
             return Err(PolicyError::UnknownFloor {
                 index: v.index(),
                 count,
             });
         }
-        let clamped = budget > self.budget_max();
-        let beta = budget.min(self.budget_max());
         let variants = match &self.kind {
             Kind::Ftq { lambda, q } => return Ok(self.greedy_decision(q, *lambda, state, budget)),
+            Kind::Lagrange { prices } => return Ok(self.lagrange_decide(prices, state, budget, variant, rng)),
             Kind::Bftq { variants } => variants,
         };
+        let clamped = budget > self.budget_max();
+        let beta = budget.min(self.budget_max());
         let (mut d, chosen) = match variant {
             // Nothing to spend: no variant can do better than spend nothing.
             _ if beta <= 0.0 => {
@@ -194,7 +195,7 @@ impl BudgetedPolicy {
     }
 
     /// Every action at every grid budget, by `q`, at one state.
-    fn predict(&self, q: &QFunctions, state: &[f64]) -> Vec<f64> {
+    pub(super) fn predict(&self, q: &QFunctions, state: &[f64]) -> Vec<f64> {
         let mut q_block = Vec::new();
         q.predict(
             state,
@@ -214,7 +215,7 @@ impl BudgetedPolicy {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn decision(
+    pub(super) fn decision(
         &self,
         action: usize,
         probabilities: Vec<f64>,

@@ -1,7 +1,7 @@
 //! The policy type: FTQ's greedy policy or BFTQ's budgeted one with its
 //! price-floor variants, checked whole when it is assembled.
 
-use super::{PolicyError, PolicyTargets, QFunctions, Variant, VariantId};
+use super::{PolicyError, PolicyTargets, Price, QFunctions, Variant, VariantId};
 use crate::params::Algorithm;
 
 /// What decides.
@@ -13,6 +13,9 @@ pub enum Kind {
     /// BFTQ: the plain policy (floor 0) first, then one variant per price
     /// floor, in increasing floor.
     Bftq { variants: Vec<Variant> },
+    /// A Lagrangian mixture ([`super::lagrange`]): one FTQ(λ) policy per
+    /// price, in increasing λ, mixed at an episode's first step.
+    Lagrange { prices: Vec<Price> },
 }
 
 /// A trained policy: `decide(state, budget) -> Decision`.
@@ -24,7 +27,8 @@ pub struct BudgetedPolicy {
     pub(super) grid: Vec<f64>,
     pub(super) kind: Kind,
     /// BFTQ: each variant's free actions ([`super::zero_budget`]), read
-    /// off its Q_c once when the policy is assembled.
+    /// off its Q_c once when the policy is assembled; Lagrange: one set,
+    /// from the batch (recorded in the model).
     pub(super) free: Vec<Vec<bool>>,
 }
 
@@ -84,6 +88,41 @@ impl BudgetedPolicy {
         Ok(p)
     }
 
+    /// A Lagrangian mixture of `prices` (increasing λ, each an FTQ(λ)
+    /// policy's Q-functions) whose zero budget may play the `free` actions;
+    /// refused when a part does not fit the others.
+    pub fn lagrange(
+        state_dim: usize,
+        action_names: Vec<String>,
+        prices: Vec<Price>,
+        free: Vec<bool>,
+    ) -> Result<Self, String> {
+        if prices.is_empty() {
+            return Err("a Lagrangian model without prices".into());
+        }
+        let ok = prices.iter().all(|p| p.lambda.is_finite() && p.lambda >= 0.0)
+            && prices.windows(2).all(|w| w[0].lambda < w[1].lambda);
+        if !ok {
+            return Err("the prices are not finite, >= 0 and increasing".into());
+        }
+        if free.len() != action_names.len() {
+            return Err(format!(
+                "{} free-action flags for {} actions",
+                free.len(),
+                action_names.len()
+            ));
+        }
+        let p = BudgetedPolicy {
+            state_dim,
+            action_names,
+            grid: super::FTQ_GRID.to_vec(),
+            kind: Kind::Lagrange { prices },
+            free: vec![free],
+        };
+        p.check_parts()?;
+        Ok(p)
+    }
+
     /// Shapes: every model has the state dimension, the actions and the grid.
     fn check_parts(&self) -> Result<(), String> {
         if self.state_dim == 0 {
@@ -96,6 +135,7 @@ impl BudgetedPolicy {
         let (d, k) = (self.state_dim, self.grid.len());
         match &self.kind {
             Kind::Ftq { q, .. } => q.validate(d, n, k),
+            Kind::Lagrange { prices } => prices.iter().try_for_each(|p| p.q.validate(d, n, k)),
             Kind::Bftq { variants } => variants.iter().try_for_each(|v| {
                 v.q.validate(d, n, k)?;
                 v.pi_b.validate(d, k, PolicyTargets::width(n))
@@ -113,13 +153,14 @@ impl BudgetedPolicy {
         match self.kind {
             Kind::Ftq { .. } => Algorithm::Ftq,
             Kind::Bftq { .. } => Algorithm::Bftq,
+            Kind::Lagrange { .. } => Algorithm::Lagrange,
         }
     }
 
     /// BFTQ's variants (the plain policy first); none for FTQ.
     pub fn variants(&self) -> &[Variant] {
         match &self.kind {
-            Kind::Ftq { .. } => &[],
+            Kind::Ftq { .. } | Kind::Lagrange { .. } => &[],
             Kind::Bftq { variants } => variants,
         }
     }
@@ -130,14 +171,23 @@ impl BudgetedPolicy {
         self.variants().len() > 1
     }
 
-    /// The price floors a decision can follow, by variant index: 0 (the
-    /// plain policy) first, then each variant's. A model trained without
-    /// floors has the single `[0]`.
+    /// The prices a decision can follow (its `floor`), by variant index.
+    /// BFTQ: the price floors, 0 (the plain policy) first, then each
+    /// variant's; a model trained without floors has the single `[0]`.
+    /// Lagrange: its prices λ, each the greedy policy an episode follows.
     pub fn floors(&self) -> Vec<f64> {
         match &self.kind {
             Kind::Ftq { .. } => vec![0.0],
             Kind::Bftq { variants } => variants.iter().map(|v| v.floor).collect(),
+            Kind::Lagrange { prices } => prices.iter().map(|p| p.lambda).collect(),
         }
+    }
+
+    /// True when an episode's first step picks what its later steps follow
+    /// (the decision's `floor`): a BFTQ model with price floors, or a
+    /// Lagrangian one.
+    pub fn follows_floor(&self) -> bool {
+        self.has_floors() || matches!(self.kind, Kind::Lagrange { .. })
     }
 
     /// The variant of the price floor `floor` (exact), or
@@ -166,10 +216,12 @@ impl BudgetedPolicy {
         self.action_names.len()
     }
 
-    /// The Q-functions of the plain policy (FTQ's, or BFTQ's without floor).
+    /// The Q-functions of the plain policy (FTQ's, BFTQ's without floor,
+    /// or a Lagrangian model's cheapest price λ).
     pub fn q(&self) -> &QFunctions {
         match &self.kind {
             Kind::Ftq { q, .. } => q,
+            Kind::Lagrange { prices } => &prices[0].q,
             Kind::Bftq { variants } => &variants[0].q,
         }
     }
@@ -192,7 +244,8 @@ impl BudgetedPolicy {
 
     /// Per action, whether a zero budget may play it whatever the state:
     /// its cost with a zero budget is 0 in every leaf of the plain policy's
-    /// Q_c ([`super::zero_budget`]). FTQ: none.
+    /// Q_c ([`super::zero_budget`]); Lagrange: it cost nothing in every row
+    /// of the batch. FTQ: none.
     pub fn free_actions(&self) -> &[bool] {
         self.free.first().map_or(&[][..], |f| &f[..])
     }

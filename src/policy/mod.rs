@@ -2,8 +2,9 @@
 //! `decide(state, budget) -> Decision`, the Q-functions and the fitted π
 //! and b it reads, and the [`Stepper`] that plays an episode's budget chain.
 //!
-//! A policy is FTQ's greedy one or BFTQ's with its price-floor variants
-//! ([`Kind`]), checked whole when assembled. Models with price floors: an
+//! A policy is FTQ's greedy one, BFTQ's with its price-floor variants, or a
+//! Lagrangian mixture of FTQ(λ) policies ([`Kind`], [`lagrange`]), checked
+//! whole when assembled. Models with price floors: an
 //! episode's first step (no variant) solves every variant's hull and picks
 //! the variant, which the decision's `floor` names and later steps follow.
 //!
@@ -17,6 +18,7 @@ mod act;
 mod budget_model;
 mod budgeted;
 mod decision;
+mod lagrange;
 mod q;
 mod stepper;
 mod variant;
@@ -26,6 +28,7 @@ pub use act::Mode;
 pub use budget_model::BudgetModel;
 pub use budgeted::{BudgetedPolicy, Kind};
 pub use decision::{Decision, Floor, VariantId};
+pub use lagrange::{Price, free_in_batch};
 pub use q::{QFunctions, QScratch, hull_points};
 pub use stepper::Stepper;
 pub use variant::{FTQ_GRID, PolicyTargets, Variant, greedy};

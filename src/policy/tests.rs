@@ -404,3 +404,106 @@ fn exploring_mixes_the_uniform_distribution_into_the_decision() {
         assert!((went as f64 - 3400.0).abs() < 113.0, "{went}");
     }
 }
+
+/// One state, four terminal actions with exact (reward, cost): a0 (0, 0),
+/// a1 (0.6, 0.25), a2 (0.9, 0.5), a3 (0.1, 0.125); a Lagrangian model at
+/// prices 0, 1.5 and 10, whose greedy actions are a2 (0.9), a1 (0.6 − 1.5 ×
+/// 0.25 = 0.225 against a2's 0.15) and a0 (every other action is below 0).
+fn bandit_lagrange() -> BudgetedPolicy {
+    let s = [1.0];
+    let mut b = crate::dataset::Batch::new(1, 4);
+    for (a, r, c) in [(0, 0.0, 0.0), (1, 0.6, 0.25), (2, 0.9, 0.5), (3, 0.1, 0.125)] {
+        b.push(crate::dataset::Transition {
+            state: &s,
+            action: a,
+            reward: r,
+            cost: c,
+            next_state: &s,
+            done: true,
+        });
+    }
+    let params = TrainParams {
+        algo: crate::params::Algorithm::Lagrange,
+        lambdas: vec![0.0, 1.5, 10.0],
+        ..exact(1.0)
+    };
+    policy_of(&b, params)
+}
+
+#[test]
+fn a_lagrangian_first_step_mixes_the_two_prices_that_bracket_the_budget() {
+    let p = bandit_lagrange();
+    assert_eq!(p.floors(), vec![0.0, 1.5, 10.0]);
+    assert_eq!(p.free_actions(), &[true, false, false, false]);
+    // The prices' points (cost, reward): λ = 10 (0, 0), λ = 1.5 (0.25, 0.6),
+    // λ = 0 (0.5, 0.9), all on the hull. β = 0.125: half λ = 10 (a0), half
+    // λ = 1.5 (a1), estimated (0.3, 0.125); β = 0.375: half a1, half a2.
+    // The leaves hold f32: 0.6 is 0.6 to 1e-7.
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    for (beta, want, reward) in [
+        (0.125, [0.5, 0.5, 0.0, 0.0], 0.3),
+        (0.375, [0.0, 0.5, 0.5, 0.0], 0.75),
+        (0.25, [0.0, 1.0, 0.0, 0.0], 0.6),
+        // Past the most rewarding point: λ = 0 alone.
+        (1.0, [0.0, 0.0, 1.0, 0.0], 0.9),
+    ] {
+        let d = p.act(&[1.0], beta, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+        assert!(close(&d.probabilities, &want), "β {beta}: {d:?}");
+        assert!((d.expected_reward - reward).abs() < 1e-6, "β {beta}: {d:?}");
+        assert!((d.expected_cost - beta.min(0.5)).abs() < 1e-6, "β {beta}: {d:?}");
+        assert_eq!(d.next_budgets, vec![beta; 4], "the budget passes on unchanged");
+        assert_eq!((d.mode, d.infeasible, d.budget_clamped), ("lagrange", false, false));
+    }
+    // The price drawn is the episode's, and its greedy action is played.
+    let mut drawn = [0usize; 3];
+    for seed in 0..2000 {
+        let d = p.act(&[1.0], 0.125, Mode::Hull, &mut Rng::new(seed)).expect("acts");
+        let f = d.floor.expect("a price");
+        drawn[f.variant.index()] += 1;
+        assert_eq!(f.price, [0.0, 1.5, 10.0][f.variant.index()]);
+        assert_eq!(d.action, [2, 1, 0][f.variant.index()], "{d:?}");
+    }
+    assert_eq!(drawn[0], 0);
+    assert!((drawn[1] as f64 / 2000.0 - 0.5).abs() < 0.04, "{drawn:?}");
+}
+
+#[test]
+fn a_lagrangian_episode_follows_its_price_and_a_zero_budget_plays_free_actions() {
+    let p = bandit_lagrange();
+    let mut rng = Rng::new(0);
+    // Later steps: the price's greedy action alone, at any budget.
+    for (k, a) in [(0, 2), (1, 1), (2, 0)] {
+        let d = p
+            .decide(&[1.0], 0.125, Some(VariantId::new(k)), Mode::Fitted, &mut rng)
+            .expect("acts");
+        let mut want = vec![0.0; 4];
+        want[a] = 1.0;
+        assert_eq!((d.action, d.probabilities), (a, want));
+        assert_eq!(d.floor.map(|f| f.variant.index()), Some(k));
+        // λ = 0's a2 costs 0.5 > 0.125, which the first step's mixture
+        // allowed for: the episode's budget holds in expectation.
+        assert!(!d.infeasible);
+    }
+    // A zero budget: the free a0 only, whatever the price followed.
+    for variant in [None, Some(VariantId::new(0))] {
+        let d = p.decide(&[1.0], 0.0, variant, Mode::Fitted, &mut rng).expect("acts");
+        assert_eq!((d.action, d.probabilities.clone()), (0, vec![1.0, 0.0, 0.0, 0.0]));
+        assert_eq!((d.next_budget, d.infeasible), (0.0, false));
+    }
+    // A Stepper keeps the price its first step drew.
+    let mut stepper = Stepper::new(0.375, 9);
+    let first = stepper.decide(&p, &[1.0], Mode::Fitted).expect("acts");
+    stepper.advance(&first);
+    let k = first.floor.expect("a price").variant;
+    assert_eq!(stepper.variant(), Some(k));
+    for _ in 0..5 {
+        let d = stepper.decide(&p, &[1.0], Mode::Fitted).expect("acts");
+        assert_eq!(d.floor.map(|f| f.variant), Some(k));
+        assert_eq!(d.action, first.action);
+        stepper.advance(&d);
+    }
+    assert_eq!(
+        p.decide(&[1.0], 0.1, Some(VariantId::new(3)), Mode::Fitted, &mut rng),
+        Err(PolicyError::UnknownFloor { index: 3, count: 3 })
+    );
+}

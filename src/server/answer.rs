@@ -134,6 +134,9 @@ pub(crate) struct ModelView<'a> {
     /// Models with price floors only: the floors a decision can follow.
     #[serde(skip_serializing_if = "Option::is_none")]
     price_floors: Option<Vec<f64>>,
+    /// Lagrangian models only: the prices λ a decision can follow.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lambdas: Option<Vec<f64>>,
     algorithm: Algorithm,
     gamma: f64,
     gamma_c: f64,
@@ -171,6 +174,7 @@ impl<'a> ModelView<'a> {
             budget_grid: policy.grid(),
             budget_max: policy.budget_max(),
             price_floors: policy.has_floors().then(|| policy.floors()),
+            lambdas: (!policy.prices().is_empty()).then(|| policy.floors()),
             algorithm: policy.algorithm(),
             gamma: info.params.gamma,
             gamma_c: info.params.gamma_c,

@@ -14,6 +14,7 @@ mod errors;
 mod feedback;
 mod floors;
 mod golden;
+mod lagrange;
 mod lifetime;
 mod limits;
 mod metrics;
