@@ -1305,7 +1305,10 @@ components:
             model one of its `lambdas`), as the `floor` of the episode's first
             decision named it. Without one (or null), the decision is an
             episode's first step, which picks the floor (a Lagrangian model
-            draws it). Any other value is a 422 naming `floor`.
+            draws it). Any other value is a 422 naming `floor`. On a
+            Lagrangian model 0 is the price λ = 0 (reward alone, the cost
+            ignored), not a plain budgeted policy: send back the `floor` the
+            first step named.
           oneOf:
             - type: number
               minimum: 0
@@ -1506,7 +1509,7 @@ components:
             type: number
             minimum: 0
         budget_max:
-          description: The top of the grid; larger budgets are clamped to it.
+          description: The top of the grid; larger budgets are clamped to it (BFTQ). FTQ and Lagrangian models have the grid `[0]` and never clamp.
           type: number
           minimum: 0
         price_floors:
@@ -1537,7 +1540,7 @@ components:
           description: The cost discount.
           type: number
         lambda:
-          description: FTQ's cost weight (reward - lambda * cost).
+          description: FTQ's cost weight (reward - lambda * cost); 0 for BFTQ and Lagrangian models (whose prices are `lambdas`).
           type: number
         mode:
           description: The execution mode of every decision of this server (`--mode`).

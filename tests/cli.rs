@@ -1080,6 +1080,16 @@ fn a_lagrangian_model_through_train_inspect_and_act() {
     let data = dir.path().join("batch.csv");
     let err = fails(&["calibrate", "--model", &model, "--data", data.to_str().unwrap()]);
     assert!(err.contains("Lagrangian"), "{err}");
+    let err = fails(&[
+        "ope",
+        "--model",
+        &model,
+        "--data",
+        data.to_str().unwrap(),
+        "--budgets",
+        "0.1",
+    ]);
+    assert!(err.contains("Lagrangian"), "{err}");
     let out = dir.path().join("bad.bftq");
     let (data, out) = (data.to_str().unwrap(), out.to_str().unwrap());
     for (extra, field) in [

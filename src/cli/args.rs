@@ -329,9 +329,9 @@ pub struct ActArgs {
     /// Seed of the action draw.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The price floor to follow (a model trained with --floors; the
-    /// `floor` of an earlier decision). Without it, the decision is an
-    /// episode's first step, which picks one.
+    /// The price floor to follow (a model trained with --floors), or the
+    /// price λ of a Lagrangian model: the `floor` of an earlier decision.
+    /// Without it, the decision is an episode's first step, which picks one.
     #[arg(long)]
     pub floor: Option<f64>,
 }

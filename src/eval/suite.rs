@@ -42,7 +42,7 @@ pub struct SuiteConfig {
     /// Test episodes per method and budget.
     pub episodes: usize,
     pub budgets: Vec<f64>,
-    /// FTQ penalties.
+    /// The prices λ of the Lagrangian model (`lagrange`, and `ftq`'s).
     pub lambdas: Vec<f64>,
     /// The price floors of `bftq-floors`.
     pub floors: Vec<f64>,

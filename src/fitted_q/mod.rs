@@ -41,7 +41,9 @@ pub enum TrainError {
     UnseenAction { action: usize },
     #[error("the batch uses action {action} but the model has {n_actions} actions")]
     TooFewActions { action: usize, n_actions: usize },
-    #[error("cross-fitting needs every action in both folds (alternate rows); action {action} is missing from one")]
+    #[error(
+        "cross-fitting (the default of --algo lagrange) needs every action in both folds (alternate rows); action {action} is missing from one: log it more, or train with --cross-fit false"
+    )]
     CrossFitFold { action: usize },
     /// The fitted parts do not make a policy: a bug of the trainer.
     #[error("the trained parts do not make a policy ({0}); please report this")]

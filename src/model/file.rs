@@ -320,6 +320,9 @@ impl Model {
             return Err(format!("cost_kappa {kappa} is not a BFTQ setting in [0, 100]"));
         }
         params.check_lambdas().map_err(|e| e.to_string())?;
+        if params.algo == Algorithm::Lagrange && params.lambda != 0.0 {
+            return Err(format!("a Lagrangian model with λ {} in its settings", params.lambda));
+        }
         let lambdas = p.prices().iter().map(|p| p.lambda).collect::<Vec<_>>();
         if lambdas != params.lambdas {
             return Err(format!(

@@ -319,17 +319,55 @@ fn a_lagrangian_model_is_a_format_4_file_and_comes_back_whole() {
     other.info.params.lambdas = vec![0.0, 2.0, 25.0];
     let e = Model::from_bytes(&other.to_bytes().expect("encodes"), "m").expect_err("refused");
     assert!(e.to_string().contains("prices"), "{e}");
-    // Read as an older format, the record says lagrange without its prices.
-    let mut older = bytes.clone();
-    older[8..12].copy_from_slice(&1u32.to_le_bytes());
-    let payload = older.len() - 8;
-    let sum = fnv1a64(&older[20..payload]).to_le_bytes();
-    older[payload..].copy_from_slice(&sum);
-    let e = Model::from_bytes(&older, "m").expect_err("refused");
-    assert!(
-        matches!(e, ModelError::Corrupt { .. } | ModelError::Invalid { .. }),
-        "{e}"
-    );
+    // The tail is hashed: the same settings with another free action.
+    let p = &m.policy;
+    let mut free = p.free_actions().to_vec();
+    free[1] = true;
+    let flipped = Model {
+        policy: BudgetedPolicy::lagrange(
+            p.state_dim(),
+            p.action_names().to_vec(),
+            p.prices().to_vec(),
+            free.clone(),
+        )
+        .expect("assembles"),
+        ..m.clone()
+    };
+    assert_ne!(flipped.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+    // Files whose parts disagree, checksums right: refused whole.
+    let info = serde_json::to_vec(&m.info).expect("encodes");
+    let ftq = model_of(TrainParams {
+        algo: crate::params::Algorithm::Ftq,
+        ..TrainParams::default()
+    });
+    let (ftq_record, _) = RecordRef::of(&ftq.policy, 0.0);
+    let ftq_info = serde_json::to_vec(&ftq.info).expect("encodes");
+    let record_bytes = postcard::to_stdvec(&record).expect("encodes");
+    let tail_bytes = postcard::to_stdvec(&tail).expect("encodes");
+    // The free flags (the tail's last field, a length then a byte each),
+    // one too few.
+    let mut short_free = tail_bytes.clone();
+    let n = short_free.len();
+    short_free[n - 3] = 1;
+    short_free.truncate(n - 1);
+    for (version, info, policy, tail, want) in [
+        (1, &info, record_bytes.clone(), Vec::new(), "without its prices"),
+        (
+            4,
+            &ftq_info,
+            postcard::to_stdvec(&ftq_record).expect("encodes"),
+            tail_bytes.clone(),
+            "Lagrangian prices",
+        ),
+        (4, &info, record_bytes.clone(), short_free, "free-action flags"),
+    ] {
+        let file = craft(version, info, &[policy, tail].concat());
+        let e = Model::from_bytes(&file, "m").expect_err("refused");
+        assert!(
+            matches!(e, ModelError::Invalid { .. }) && e.to_string().contains(want),
+            "{want}: {e}"
+        );
+    }
     // Prices are refused out of order, in training as in a file.
     let bad = TrainParams {
         algo: crate::params::Algorithm::Lagrange,
@@ -350,4 +388,17 @@ fn a_lagrangian_model_is_a_format_4_file_and_comes_back_whole() {
         };
         assert!(p.check().is_err(), "{algo}");
     }
+}
+
+/// A model file around `info` and the policy's bytes, checksum right.
+fn craft(version: u32, info: &[u8], policy: &[u8]) -> Vec<u8> {
+    let mut payload = (info.len() as u64).to_le_bytes().to_vec();
+    payload.extend_from_slice(info);
+    payload.extend_from_slice(policy);
+    let mut file = b"BFTQMODL".to_vec();
+    file.extend(version.to_le_bytes());
+    file.extend((payload.len() as u64).to_le_bytes());
+    file.extend_from_slice(&payload);
+    file.extend(fnv1a64(&payload).to_le_bytes());
+    file
 }

@@ -356,7 +356,7 @@ mod tests {
             assert_eq!(e.name, "floors", "{bad:?}");
         }
         let e = floors(vec![1.0], Algorithm::Ftq).check().expect_err("FTQ");
-        assert!(e.to_string().contains("FTQ"), "{e}");
+        assert!(e.to_string().contains("unless the algorithm is bftq"), "{e}");
         assert!(floors(vec![0.5, 1.0, 4.0], Algorithm::Bftq).check().is_ok());
     }
 

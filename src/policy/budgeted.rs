@@ -143,7 +143,7 @@ impl BudgetedPolicy {
         }
     }
 
-    /// FTQ or BFTQ, and their parts.
+    /// FTQ, BFTQ or Lagrange, and their parts.
     pub fn kind(&self) -> &Kind {
         &self.kind
     }
@@ -181,13 +181,6 @@ impl BudgetedPolicy {
             Kind::Bftq { variants } => variants.iter().map(|v| v.floor).collect(),
             Kind::Lagrange { prices } => prices.iter().map(|p| p.lambda).collect(),
         }
-    }
-
-    /// True when an episode's first step picks what its later steps follow
-    /// (the decision's `floor`): a BFTQ model with price floors, or a
-    /// Lagrangian one.
-    pub fn follows_floor(&self) -> bool {
-        self.has_floors() || matches!(self.kind, Kind::Lagrange { .. })
     }
 
     /// The variant of the price floor `floor` (exact), or

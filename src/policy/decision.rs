@@ -4,7 +4,8 @@ use serde::{Serialize, Serializer};
 
 /// A variant of a BFTQ model, by its index in
 /// [`BudgetedPolicy::floors`](super::BudgetedPolicy::floors): 0 is the
-/// plain policy, `i` the variant of the `i`-th price floor.
+/// plain policy, `i` the variant of the `i`-th price floor; or a price of a
+/// Lagrangian model, by its index in its prices λ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct VariantId(usize);
 
@@ -23,8 +24,8 @@ impl VariantId {
     }
 }
 
-/// The price floor a decision followed: which variant, and its price.
-/// In JSON, the price alone (`"floor": 1.0`).
+/// The price floor a decision followed (a Lagrangian model's price λ):
+/// which variant, and its price. In JSON, the price alone (`"floor": 1.0`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Floor {
     pub variant: VariantId,
@@ -64,11 +65,12 @@ pub struct Decision {
     pub budget_clamped: bool,
     /// The budget the decision was made for (after clamping).
     pub budget_used: f64,
-    /// `fitted`, `hull` or `greedy` (FTQ).
+    /// `fitted`, `hull`, `greedy` (FTQ) or `lagrange`.
     pub mode: &'static str,
-    /// Models with price floors only: the variant that decided, which the
-    /// episode keeps (the first step picks it; pass its price back to a
-    /// stateless act to continue the episode).
+    /// Models with price floors (and Lagrangian ones, the price λ) only:
+    /// the variant that decided, which the episode keeps (the first step
+    /// picks it; pass its price back to a stateless act to continue the
+    /// episode).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub floor: Option<Floor>,
 }

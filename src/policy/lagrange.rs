@@ -15,7 +15,9 @@
 //!
 //! A zero budget plays only free actions at every step
 //! ([`super::zero_budget`]): the actions that cost nothing in every row of
-//! the batch, recorded in the model.
+//! the batch, recorded in the model. So does a first step whose every price
+//! is estimated above the budget, when the model has a free action: it
+//! passes a zero budget on.
 
 use serde::{Deserialize, Serialize};
 
@@ -54,19 +56,24 @@ impl BudgetedPolicy {
             price: prices[k].lambda,
         };
         let unchanged = vec![budget; n];
-        if budget <= 0.0 {
-            // The dearest price ranks the free actions: its policy is the
-            // one that spends least.
-            let k = variant.map_or(prices.len() - 1, VariantId::index);
+        // Spending nothing: the free actions only, and a zero budget passed
+        // on, so that every later step spends nothing too. The dearest
+        // price ranks the free actions by its Q_r (its policy is the one
+        // that spends least; the episode's own continuation plays free
+        // actions only, which no price's Q_r values exactly).
+        let nothing = |k: usize| {
             let block = greedy_of(k).3;
             let q: Vec<(f64, f64)> = block.chunks_exact(2).map(|p| (p[0], p[1])).collect();
             let (safe, best) = zero_budget_actions(&q, self.free_actions());
             let mut p = vec![0.0; n];
             p[best] = 1.0;
-            let mut d = self.decision(best, p, unchanged, budget, "lagrange", q[best]);
+            let mut d = self.decision(best, p, vec![0.0; n], budget, "lagrange", q[best]);
             d.infeasible = safe.is_none();
             d.floor = Some(floor(k));
-            return d;
+            d
+        };
+        if budget <= 0.0 {
+            return nothing(variant.map_or(prices.len() - 1, VariantId::index));
         }
         if let Some(v) = variant {
             let (a, q_r, q_c, _) = greedy_of(v.index());
@@ -95,6 +102,12 @@ impl BudgetedPolicy {
             })
             .collect();
         let mixture = Hull::build(&mut points).solve(budget);
+        // Every price is estimated above the budget: where an action never
+        // cost anything, the episode spends nothing instead of playing the
+        // cheapest price over its budget.
+        if mixture.feasibility == Feasibility::Infeasible && self.free_actions().iter().any(|&f| f) {
+            return nothing(prices.len() - 1);
+        }
         let ends = mixture.ends();
         let mut p = vec![0.0; n];
         for (end, w) in ends {

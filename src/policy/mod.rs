@@ -47,9 +47,9 @@ pub enum PolicyError {
     StateNotFinite { index: usize, value: f64 },
     #[error("budget must be a finite number >= 0, found {0}")]
     Budget(f64),
-    #[error("{floor} is not a price floor of this model (its floors: {floors:?})")]
+    #[error("{floor} is not a price floor of this model (its floors, or a Lagrangian model's prices: {floors:?})")]
     NotAFloor { floor: f64, floors: Vec<f64> },
-    #[error("no price floor of index {index}: the model has {count} (the plain policy and its floors)")]
+    #[error("no price floor of index {index}: the model has {count} (the plain policy and its floors, or its prices)")]
     UnknownFloor { index: usize, count: usize },
 }
 

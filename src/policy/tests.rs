@@ -410,9 +410,18 @@ fn exploring_mixes_the_uniform_distribution_into_the_decision() {
 /// prices 0, 1.5 and 10, whose greedy actions are a2 (0.9), a1 (0.6 − 1.5 ×
 /// 0.25 = 0.225 against a2's 0.15) and a0 (every other action is below 0).
 fn bandit_lagrange() -> BudgetedPolicy {
+    bandit_at(
+        &[(0, 0.0, 0.0), (1, 0.6, 0.25), (2, 0.9, 0.5), (3, 0.1, 0.125)],
+        vec![0.0, 1.5, 10.0],
+    )
+}
+
+/// A Lagrangian model at `lambdas` on one state whose terminal actions
+/// have the exact `(action, reward, cost)`.
+fn bandit_at(arms: &[(usize, f64, f64)], lambdas: Vec<f64>) -> BudgetedPolicy {
     let s = [1.0];
-    let mut b = crate::dataset::Batch::new(1, 4);
-    for (a, r, c) in [(0, 0.0, 0.0), (1, 0.6, 0.25), (2, 0.9, 0.5), (3, 0.1, 0.125)] {
+    let mut b = crate::dataset::Batch::new(1, arms.len());
+    for &(a, r, c) in arms {
         b.push(crate::dataset::Transition {
             state: &s,
             action: a,
@@ -424,10 +433,42 @@ fn bandit_lagrange() -> BudgetedPolicy {
     }
     let params = TrainParams {
         algo: crate::params::Algorithm::Lagrange,
-        lambdas: vec![0.0, 1.5, 10.0],
+        lambdas,
         ..exact(1.0)
     };
     policy_of(&b, params)
+}
+
+#[test]
+fn a_lagrangian_first_step_counts_an_action_both_ends_play_once_and_falls_back_on_free_actions() {
+    // λ = 0 and 0.5 both play a2 (0.9 − 0.5 × 0.5 = 0.65 against a1's
+    // 0.475): one point of the hull, a2 with probability 1.
+    let arms = [(0, 0.0, 0.0), (1, 0.6, 0.25), (2, 0.9, 0.5)];
+    let p = bandit_at(&arms, vec![0.0, 0.5]);
+    let d = p.act(&[1.0], 0.6, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.probabilities.clone()), (2, vec![0.0, 0.0, 1.0]), "{d:?}");
+    assert!(!d.infeasible, "{d:?}");
+    // Every price above the budget (a2 costs 0.5 > 0.3): the free a0, and
+    // a zero budget passed on for the rest of the episode.
+    let d = p.act(&[1.0], 0.3, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.next_budgets.clone()), (0, vec![0.0; 3]), "{d:?}");
+    let p = bandit_at(&arms, vec![0.0, 2.0]);
+    let d = p.act(&[1.0], 0.1, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.probabilities.clone()), (0, vec![1.0, 0.0, 0.0]), "{d:?}");
+    assert_eq!((d.next_budgets.clone(), d.infeasible), (vec![0.0; 3], false), "{d:?}");
+    // One price: its greedy action at any budget it affords.
+    let p = bandit_at(&arms, vec![2.0]);
+    let d = p.act(&[1.0], 0.3, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.floor.map(|f| f.price)), (1, Some(2.0)), "{d:?}");
+    // No free action (a0 costs too): a zero budget plays the cheapest,
+    // infeasible; above the cheapest price's cost, that price.
+    let costly = [(0, 0.0, 0.05), (1, 0.6, 0.25), (2, 0.9, 0.5)];
+    let p = bandit_at(&costly, vec![0.0, 10.0]);
+    assert_eq!(p.free_actions(), &[false, false, false]);
+    let d = p.act(&[1.0], 0.0, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.infeasible), (0, true), "{d:?}");
+    let d = p.act(&[1.0], 0.01, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!((d.action, d.infeasible, d.next_budget), (0, true, 0.01), "{d:?}");
 }
 
 #[test]
@@ -483,6 +524,7 @@ fn a_lagrangian_episode_follows_its_price_and_a_zero_budget_plays_free_actions()
         // λ = 0's a2 costs 0.5 > 0.125, which the first step's mixture
         // allowed for: the episode's budget holds in expectation.
         assert!(!d.infeasible);
+        assert_eq!(d.next_budgets, vec![0.125; 4]);
     }
     // A zero budget: the free a0 only, whatever the price followed.
     for variant in [None, Some(VariantId::new(0))] {
