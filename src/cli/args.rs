@@ -226,6 +226,11 @@ pub struct TrainArgs {
     /// Stop when the RMS change of the targets is below this. [default: 1e-4]
     #[arg(long)]
     pub tolerance: Option<f64>,
+    /// Iterations that grow new trees; later ones keep those trees' splits
+    /// and refit their leaves (faster, and the iteration converges). 0:
+    /// every iteration grows its own. [default: 0]
+    #[arg(long)]
+    pub freeze_after: Option<usize>,
     /// How the budget reaches the regressor: axis (one output per grid budget) or feature (the paper's). [default: axis]
     #[arg(long)]
     pub budget_mode: Option<BudgetMode>,
@@ -267,6 +272,11 @@ pub struct TrainArgs {
     /// the model's size on large batches. [default: 4096]
     #[arg(long)]
     pub policy_max_leaves: Option<usize>,
+    /// Grid budgets whose outputs choose the trees' splits (axis budget
+    /// mode), evenly spaced from 0 to --budget-max; the leaves still hold
+    /// every budget's value. 0 for every budget. [default: 0]
+    #[arg(long)]
+    pub split_budgets: Option<usize>,
     /// Seed of the randomised trees. [default: 0]
     #[arg(long)]
     pub seed: Option<u64>,

@@ -71,6 +71,7 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         budget_steps,
         iterations,
         tolerance,
+        freeze_after,
         budget_mode,
         cross_fit,
         cost_kappa,
@@ -107,6 +108,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     }
     if let Some(v) = a.policy_max_leaves {
         p.regressor.policy_max_leaves = Some(v);
+    }
+    if let Some(v) = a.split_budgets {
+        p.regressor.split_budgets = v;
     }
     if a.actions.is_some() {
         p.actions = a.actions;

@@ -67,6 +67,14 @@ pub struct ExperimentArgs {
     /// --policy-max-leaves`. [default: 4096]
     #[arg(long)]
     pub policy_max_leaves: Option<usize>,
+    /// Grid budgets whose outputs choose the trees' splits, as `bftq train
+    /// --split-budgets`. [default: 0, every budget]
+    #[arg(long)]
+    pub split_budgets: Option<usize>,
+    /// Iterations that grow new trees, as `bftq train --freeze-after`.
+    /// [default: 0, every iteration]
+    #[arg(long)]
+    pub freeze_after: Option<usize>,
     /// BFTQ: comma-separated price floors, as `bftq train --floors`. [default: none]
     #[arg(long, value_delimiter = ',')]
     pub floors: Option<Vec<f64>>,
@@ -126,6 +134,12 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     }
     if let Some(v) = a.policy_max_leaves {
         cfg.train.regressor.policy_max_leaves = Some(v);
+    }
+    if let Some(v) = a.split_budgets {
+        cfg.train.regressor.split_budgets = v;
+    }
+    if let Some(v) = a.freeze_after {
+        cfg.train.freeze_after = v;
     }
     if let Some(v) = &a.floors {
         cfg.train.floors = v.clone();
@@ -192,6 +206,12 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.policy_max_leaves {
         cfg.train.regressor.policy_max_leaves = Some(v);
+    }
+    if let Some(v) = a.split_budgets {
+        cfg.train.regressor.split_budgets = v;
+    }
+    if let Some(v) = a.freeze_after {
+        cfg.train.freeze_after = v;
     }
     if let Some(v) = a.cross_fit {
         cfg.train.cross_fit = v;

@@ -83,13 +83,26 @@ pub(crate) fn iterate(
         let t = Instant::now();
         let converged = target_change.is_some_and(|c| c < p.tolerance);
         let last = converged || iteration == p.iterations;
+        // Past `freeze_after`, the trees keep the splits they had and their
+        // leaves take the new targets' means.
+        let frozen = p.freeze_after > 0 && iteration > p.freeze_after;
+        let previous = std::mem::replace(&mut q, Current::None);
         q = if let Some(folds) = folds.as_ref().filter(|_| !last) {
+            let old = match previous {
+                Current::Folds(qs) if frozen => Some(qs),
+                _ => None,
+            };
+            let [a, b] = [0, 1].map(|f| old.as_ref().map(|qs| &qs[f]));
             Current::Folds(Box::new([
-                fit_q(&folds[0], &targets, d, grid, params, iteration),
-                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12)),
+                fit_q(&folds[0], &targets, d, grid, params, iteration, a),
+                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b),
             ]))
         } else {
-            Current::One(fit_q(by_action, &targets, d, grid, params, iteration))
+            let old = match &previous {
+                Current::One(q) if frozen => Some(q),
+                _ => None,
+            };
+            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old))
         };
         let r = IterationReport {
             iteration,
@@ -295,7 +308,9 @@ impl Chunk {
     }
 }
 
-/// Fits one (Q_r, Q_c) budget model per action on its rows' targets.
+/// Fits one (Q_r, Q_c) budget model per action on its rows' targets; with
+/// `frozen` (the same rows' Q-functions of the previous iteration), refits
+/// their trees' leaves instead of growing new trees.
 fn fit_q(
     by: &ByAction,
     targets: &[f64],
@@ -303,20 +318,31 @@ fn fit_q(
     grid: &[f64],
     params: &ValidTrainParams,
     iteration: usize,
+    frozen: Option<&QFunctions>,
 ) -> QFunctions {
     let p = params.get();
     let k2 = grid.len() * 2;
-    let models = by
-        .rows
-        .iter()
-        .enumerate()
-        .map(|(a, rows)| {
-            let y: Vec<f64> = rows
-                .iter()
-                .flat_map(|&i| targets[i * k2..(i + 1) * k2].iter().copied())
-                .collect();
+    let y = |a: usize| -> Vec<f64> {
+        by.rows[a]
+            .iter()
+            .flat_map(|&i| targets[i * k2..(i + 1) * k2].iter().copied())
+            .collect()
+    };
+    if let Some(q) = frozen {
+        return q.refit(grid, |a| by.state_rows(a, d), y);
+    }
+    let models = (0..by.rows.len())
+        .map(|a| {
             let seed = fit_seed(p.seed, iteration, a);
-            BudgetModel::fit(p.budget_mode, params.forest(), by.state_rows(a, d), &y, grid, 2, seed)
+            BudgetModel::fit(
+                p.budget_mode,
+                params.forest(),
+                by.state_rows(a, d),
+                &y(a),
+                grid,
+                2,
+                seed,
+            )
         })
         .collect();
     QFunctions::new(models).with_cost_kappa(p.cost_kappa)

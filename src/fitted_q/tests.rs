@@ -27,6 +27,7 @@ pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
             candidates: 0,
             max_leaves: 0,
             policy_max_leaves: None,
+            split_budgets: 0,
         },
         ..TrainParams::default()
     }
@@ -327,6 +328,7 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         candidates: 2,
         max_leaves: 0,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid");
@@ -433,4 +435,60 @@ fn the_q_functions_and_pi_b_grow_to_their_own_leaf_caps() {
         "{:?}",
         per_tree(pi_b.forest())
     );
+}
+
+#[test]
+fn frozen_trees_keep_the_splits_of_their_last_growth_and_take_new_leaves() {
+    let world = crate::env::World::paper_5x5();
+    let batch = crate::env::generate(&world, 1500, 4);
+    let params = |iterations, freeze_after| {
+        TrainParams {
+            iterations,
+            freeze_after,
+            tolerance: 0.0,
+            regressor: ForestParams {
+                trees: 3,
+                ..ForestParams::default()
+            },
+            ..TrainParams::default()
+        }
+        .check()
+        .expect("valid")
+    };
+    let names = names(3);
+    let run = |p| train(&batch, names.clone(), &p, &mut ()).expect("trains");
+    let grown = run(params(3, 0));
+    let frozen = run(params(8, 3));
+    let shape = |t: &Trained| -> Vec<(usize, usize)> {
+        t.policy.variants()[0]
+            .q
+            .models()
+            .iter()
+            .flat_map(|m| {
+                m.forest()
+                    .trees()
+                    .iter()
+                    .map(|t| (t.node_count(), t.leaf_values().len()))
+            })
+            .collect()
+    };
+    // Iterations 4 to 8 refit the trees of the third: the same nodes and
+    // leaves, other values.
+    assert_eq!(shape(&frozen), shape(&grown));
+    let at = |t: &Trained| {
+        t.policy
+            .act(&[0.3, 0.2], 0.2, Mode::Hull, &mut Rng::new(0))
+            .expect("acts")
+            .expected_reward
+    };
+    assert_ne!(at(&frozen), at(&grown));
+    // Every growth draws new trees: without freezing, 8 iterations' trees
+    // are not the third's.
+    assert_ne!(shape(&run(params(8, 0))), shape(&grown));
+    // The frozen iteration contracts: its targets move less each time.
+    let change: Vec<f64> = frozen.report.iterations[4..]
+        .iter()
+        .map(|r| r.target_change.expect("a change"))
+        .collect();
+    assert!(change.windows(2).all(|w| w[1] <= w[0] * 1.01), "{change:?}");
 }

@@ -351,6 +351,7 @@ fn decode_record(json: &[u8]) -> serde_json::Result<TrainingInfo> {
     if let Some(regressor) = value.pointer_mut("/params/regressor").and_then(|r| r.as_object_mut()) {
         regressor.entry("max_leaves").or_insert(0.into());
         regressor.entry("policy_max_leaves").or_insert(serde_json::Value::Null);
+        regressor.entry("split_budgets").or_insert(0.into());
     }
     serde_json::from_value(value)
 }

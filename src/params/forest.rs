@@ -60,6 +60,14 @@ pub struct ForestParams {
     /// before the two caps had one for every forest).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub policy_max_leaves: Option<usize>,
+    /// Grid budgets whose outputs choose the splits of a budget model
+    /// (`axis` budget mode), evenly spaced from the first to the last; 0:
+    /// every budget. The leaves still hold every budget's mean: neighbouring
+    /// budgets' Q-values (and π and b) move together, so a few of them find
+    /// the same splits for a fraction of the sums. Left out of a model's
+    /// record when 0, which a record without it means.
+    #[serde(skip_serializing_if = "is_uncapped")]
+    pub split_budgets: usize,
 }
 
 fn is_uncapped(v: &usize) -> bool {
@@ -76,6 +84,7 @@ impl Default for ForestParams {
             candidates: 0,
             max_leaves: DEFAULT_MAX_LEAVES,
             policy_max_leaves: Some(DEFAULT_POLICY_MAX_LEAVES),
+            split_budgets: 0,
         }
     }
 }
@@ -98,6 +107,13 @@ impl ForestParams {
                 "candidates",
                 "an integer in 0..=1000",
                 self.candidates,
+            ));
+        }
+        if self.split_budgets == 1 || self.split_budgets > 1001 {
+            return Err(ParamsError::new(
+                "split_budgets",
+                "0 (every budget) or an integer in 2..=1001",
+                self.split_budgets,
             ));
         }
         let mut p = self;

@@ -58,6 +58,13 @@ pub struct TrainParams {
     pub iterations: usize,
     /// Stop when the RMS change of the targets falls below this.
     pub tolerance: f64,
+    /// Iterations that grow new trees; the later ones keep the trees of
+    /// this one and refit their leaves on the new targets (Ernst, Geurts
+    /// and Wehenkel, 2005: the iteration is then a contraction, and a
+    /// refit costs one pass over the rows instead of a growth). 0: every
+    /// iteration grows its trees. Left out of the record when 0.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub freeze_after: usize,
     pub budget_mode: BudgetMode,
     /// Cross-fitted targets: the batch is split in two folds, each fold's
     /// Q-functions are fitted on targets whose mixture is chosen by its own
@@ -106,6 +113,7 @@ impl Default for TrainParams {
             budget_steps: 21,
             iterations: 15,
             tolerance: 1e-4,
+            freeze_after: 0,
             budget_mode: BudgetMode::Axis,
             cross_fit: false,
             cost_kappa: 0.0,
@@ -123,6 +131,10 @@ impl Default for TrainParams {
 /// that a model trained before the setting existed keeps its bytes.
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
 }
 
 /// The most price floors a model may have beside its plain policy.

@@ -5,6 +5,20 @@ use serde::{Deserialize, Serialize};
 use crate::params::BudgetMode;
 use crate::regressor::{Forest, Rows, ValidForestParams};
 
+/// The outputs (of `k` blocks of `m`) that choose the splits when `budgets`
+/// of the `k` grid budgets do (0: all), evenly spaced from the first to the
+/// last.
+fn scored_outputs(k: usize, m: usize, budgets: usize) -> Vec<usize> {
+    if budgets == 0 || budgets >= k || k < 2 {
+        return (0..k * m).collect();
+    }
+    let mut js: Vec<usize> = (0..budgets)
+        .map(|i| ((i * (k - 1)) as f64 / (budgets - 1) as f64).round() as usize)
+        .collect();
+    js.dedup();
+    js.iter().flat_map(|&j| j * m..(j + 1) * m).collect()
+}
+
 /// `m` outputs for every state and every budget of a `k`-point grid.
 ///
 /// Targets and predictions share one layout: for each state, `k` blocks of
@@ -36,7 +50,10 @@ impl BudgetModel {
         let (d, k) = (states.cols, grid.len());
         debug_assert_eq!(targets.len(), states.len() * k * m);
         let forest = match mode {
-            BudgetMode::Axis => params.fit(states, Rows::new(targets, k * m), seed),
+            BudgetMode::Axis => {
+                let scored = scored_outputs(k, m, params.get().split_budgets);
+                params.fit_scored(states, Rows::new(targets, k * m), seed, &scored)
+            }
             BudgetMode::Feature => {
                 let x = augment(states.data, d, grid);
                 params.fit(Rows::new(&x, d + 1), Rows::new(targets, m), seed)
@@ -47,6 +64,28 @@ impl BudgetModel {
             state_dim: d,
             k,
             m,
+            forest,
+        }
+    }
+
+    /// The same trees with their leaves refitted on `states` (`n x d`, the
+    /// rows they were grown on) and new `targets` (`n x k x m`): each leaf
+    /// the mean of the targets of the rows that reach it, the splits kept.
+    pub fn refit(&self, states: Rows<'_>, targets: &[f64], grid: &[f64]) -> BudgetModel {
+        let (d, k, m) = (states.cols, grid.len(), self.m);
+        debug_assert_eq!(targets.len(), states.len() * k * m);
+        let forest = match self.mode {
+            BudgetMode::Axis => self.forest.refit(states, Rows::new(targets, k * m)),
+            BudgetMode::Feature => {
+                let x = augment(states.data, d, grid);
+                self.forest.refit(Rows::new(&x, d + 1), Rows::new(targets, m))
+            }
+        };
+        BudgetModel {
+            mode: self.mode,
+            state_dim: self.state_dim,
+            k: self.k,
+            m: self.m,
             forest,
         }
     }
@@ -170,5 +209,22 @@ fn augment_into(states: &[f64], d: usize, grid: &[f64], x: &mut Vec<f64>) {
             x.extend_from_slice(s);
             x.push(b);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::scored_outputs;
+
+    #[test]
+    fn the_scored_budgets_are_spread_from_the_first_to_the_last() {
+        // 21 budgets, 6 scored: 0, 4, 8, 12, 16, 20, two outputs each.
+        let s = scored_outputs(21, 2, 6);
+        assert_eq!(s, [0, 1, 8, 9, 16, 17, 24, 25, 32, 33, 40, 41]);
+        // 5 budgets, 3 scored: 0, 2, 4 (of 3 outputs each).
+        assert_eq!(scored_outputs(5, 3, 3), [0, 1, 2, 6, 7, 8, 12, 13, 14]);
+        // 0, or as many as the grid: every output.
+        assert_eq!(scored_outputs(3, 2, 0), [0, 1, 2, 3, 4, 5]);
+        assert_eq!(scored_outputs(3, 2, 7), [0, 1, 2, 3, 4, 5]);
     }
 }

@@ -35,6 +35,27 @@ impl QFunctions {
         }
     }
 
+    /// The same trees refitted on new targets, action by action:
+    /// `rows(a)` are action `a`'s states (the rows its trees were grown on)
+    /// and `targets(a)` their new targets.
+    pub fn refit<'a>(
+        &self,
+        grid: &[f64],
+        rows: impl Fn(usize) -> crate::regressor::Rows<'a>,
+        targets: impl Fn(usize) -> Vec<f64>,
+    ) -> QFunctions {
+        let per_action = self
+            .per_action
+            .iter()
+            .enumerate()
+            .map(|(a, m)| m.refit(rows(a), &targets(a), grid))
+            .collect();
+        QFunctions {
+            per_action,
+            cost_kappa: self.cost_kappa,
+        }
+    }
+
     /// The same Q-functions read with Q_c as an upper bound: the trees'
     /// mean plus `kappa` times their standard deviation at the state and
     /// budget (0: the mean, the paper's Q_c). SOLVE, the zero-budget rule

@@ -80,6 +80,46 @@ impl ValidForestParams {
     }
 }
 
+impl ValidForestParams {
+    /// Fits as [`ValidForestParams::fit`], but every split is chosen by the
+    /// outputs `scored` alone (columns of `y`, increasing): the split
+    /// scores add up those outputs only, and each leaf then holds the means
+    /// of every output over its rows. With every column scored, the fit is
+    /// [`ValidForestParams::fit`]'s, bit for bit.
+    pub fn fit_scored(&self, x: Rows<'_>, y: Rows<'_>, seed: u64, scored: &[usize]) -> Forest {
+        if scored.is_empty() || scored.len() >= y.cols {
+            return self.fit(x, y, seed);
+        }
+        let ys: Vec<f64> = (0..y.len())
+            .flat_map(|i| scored.iter().map(move |&j| y.row(i)[j]))
+            .collect();
+        let mut forest = self.fit(x, Rows::new(&ys, scored.len()), seed);
+        drop(ys);
+        forest
+            .trees
+            .par_iter_mut()
+            .for_each(|t| t.refit_leaves(x, y, scored.len()));
+        forest.n_outputs = y.cols;
+        forest
+    }
+}
+
+impl Forest {
+    /// The same splits, every leaf the mean of the `y` rows whose `x` rows
+    /// reach it (`x` the rows the trees were grown on, `y` new targets of
+    /// as many outputs).
+    pub fn refit(&self, x: Rows<'_>, y: Rows<'_>) -> Forest {
+        let mut trees = self.trees.clone();
+        let width = self.n_outputs;
+        trees.par_iter_mut().for_each(|t| t.refit_leaves(x, y, width));
+        Forest {
+            n_features: self.n_features,
+            n_outputs: y.cols,
+            trees,
+        }
+    }
+}
+
 /// Each output weighs 1 / its variance in the split score, so that outputs
 /// on different scales (a reward of 10, a cost of 1) count alike. Constant
 /// outputs weigh 1 (they never favour a split anyway).

@@ -10,6 +10,7 @@ fn tree_params(min_leaf: usize) -> ValidForestParams {
         candidates: 0,
         max_leaves: 0,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid")
@@ -74,6 +75,7 @@ fn extra(trees: usize) -> ValidForestParams {
         candidates: 0,
         max_leaves: 0,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid")
@@ -126,6 +128,14 @@ fn params_are_checked_once() {
         ..ForestParams::default()
     };
     assert!(bad.check().is_err());
+    // One budget cannot stand for the grid's: 0 (all) or at least 2.
+    for (split_budgets, ok) in [(0, true), (1, false), (2, true), (1002, false)] {
+        let p = ForestParams {
+            split_budgets,
+            ..ForestParams::default()
+        };
+        assert_eq!(p.check().is_ok(), ok, "{split_budgets}");
+    }
     // A single tree ignores a tree count.
     let p = ForestParams {
         kind: RegressorKind::Tree,
@@ -158,6 +168,7 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         candidates: 3,
         max_leaves: 0,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid");
@@ -188,6 +199,7 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         candidates: 1,
         max_leaves: 0,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid")
@@ -241,6 +253,7 @@ fn capped(kind: RegressorKind, trees: usize, min_leaf: usize, max_leaves: usize)
         candidates: 0,
         max_leaves,
         policy_max_leaves: None,
+        split_budgets: 0,
     }
     .check()
     .expect("valid")
@@ -334,4 +347,56 @@ fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
         );
         assert_eq!(indexed, copied, "{splitter:?}, max leaves {max_leaves}");
     }
+}
+
+#[test]
+fn splits_chosen_by_some_outputs_leave_every_outputs_mean_in_the_leaves() {
+    // Four outputs: the first two the smooth problem's, the last two the
+    // same plus 10 and times 3.
+    let (x, y2) = smooth_problem(2000, 3);
+    let y: Vec<f64> = y2
+        .chunks_exact(2)
+        .flat_map(|r| [r[0], r[1], r[0] + 10.0, 3.0 * r[1]])
+        .collect();
+    let p = extra(3);
+    // Every output scored: the plain fit, bit for bit.
+    let all = p.fit(Rows::new(&x, 2), Rows::new(&y, 4), 5);
+    assert_eq!(p.fit_scored(Rows::new(&x, 2), Rows::new(&y, 4), 5, &[0, 1, 2, 3]), all);
+    // Scored by the first two: the trees of a fit on them alone, and each
+    // leaf the mean of all four outputs of its rows.
+    let two: Vec<f64> = y2.clone();
+    let by_two = p.fit(Rows::new(&x, 2), Rows::new(&two, 2), 5);
+    let scored = p.fit_scored(Rows::new(&x, 2), Rows::new(&y, 4), 5, &[0, 1]);
+    assert_eq!((scored.n_outputs(), scored.leaf_count()), (4, by_two.leaf_count()));
+    let (xt, _) = smooth_problem(300, 4);
+    let (p2, p4) = (predict(&by_two, &xt), predict(&scored, &xt));
+    for (a, b) in p2.chunks_exact(2).zip(p4.chunks_exact(4)) {
+        assert!((a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5, "{a:?} {b:?}");
+        assert!(
+            (b[2] - b[0] - 10.0).abs() < 1e-4 && (b[3] - 3.0 * b[1]).abs() < 1e-4,
+            "{b:?}"
+        );
+    }
+}
+
+#[test]
+fn a_refit_keeps_the_splits_and_takes_the_new_targets_means() {
+    let (x, y) = smooth_problem(2000, 5);
+    let f = extra(3).fit(Rows::new(&x, 2), Rows::new(&y, 2), 9);
+    // The same targets: the same forest (the leaves' means in row order
+    // instead of the growth's, equal to f32 precision).
+    let same = f.refit(Rows::new(&x, 2), Rows::new(&y, 2));
+    let (xt, _) = smooth_problem(300, 6);
+    let (a, b) = (predict(&f, &xt), predict(&same, &xt));
+    assert!(a.iter().zip(&b).all(|(u, v)| (u - v).abs() < 1e-5));
+    // Targets doubled: every prediction doubles; the splits are the same.
+    let doubled: Vec<f64> = y.iter().map(|v| 2.0 * v).collect();
+    let twice = f.refit(Rows::new(&x, 2), Rows::new(&doubled, 2));
+    assert_eq!(twice.leaf_count(), f.leaf_count());
+    let c = predict(&twice, &xt);
+    assert!(
+        a.iter().zip(&c).all(|(u, v)| (2.0 * u - v).abs() < 1e-4),
+        "{:?}",
+        &c[..4]
+    );
 }

@@ -104,6 +104,36 @@ impl Tree {
         }
     }
 
+    /// Replaces the leaf values, `scored` outputs each, by the means of the
+    /// `y` rows (as many as `x`, the rows the tree was grown on) that reach
+    /// each leaf, every output of `y`.
+    pub(crate) fn refit_leaves(&mut self, x: Rows<'_>, y: Rows<'_>, scored: usize) {
+        let m = y.cols;
+        let leaves = self.values.len() / scored;
+        let mut sums = vec![0.0f64; leaves * m];
+        let mut counts = vec![0usize; leaves];
+        for i in 0..x.len() {
+            let slot = self.leaf_of(x.row(i)) / scored;
+            counts[slot] += 1;
+            sums[slot * m..(slot + 1) * m]
+                .iter_mut()
+                .zip(y.row(i))
+                .for_each(|(o, v)| *o += v);
+        }
+        for node in self.nodes.iter_mut().filter(|n| n.feature == LEAF) {
+            node.left = (node.left as usize / scored * m) as u32;
+        }
+        self.values = sums
+            .chunks_exact(m)
+            .zip(&counts)
+            .flat_map(|(s, &c)| {
+                // Every leaf holds at least one of the rows it was grown on.
+                let inv = 1.0 / c.max(1) as f64;
+                s.iter().map(move |v| (v * inv) as f32)
+            })
+            .collect();
+    }
+
     /// Adds this tree's outputs for row `x` to `out` (`out.len() == n_outputs`).
     #[inline]
     pub fn add_into(&self, x: &[f64], out: &mut [f64]) {
