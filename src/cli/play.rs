@@ -187,6 +187,12 @@ fn play_one(client: &mut Client, world: &dyn Env, budget: f64, seed: u64) -> Res
             Some(&json!({"state": state, "step": t})),
         )?;
         let action = acted["action"].as_u64().context("the act answer has no action")? as usize;
+        if action >= world.n_actions() {
+            bail!(
+                "the server answered action {action}, the world has {} actions: serve a model of this world",
+                world.n_actions()
+            );
+        }
         let step = world.step(&state, action, &mut rng);
         ep.reward += step.reward;
         ep.cost += step.cost;

@@ -274,9 +274,39 @@ impl Forest {
         out.iter_mut().for_each(|o| *o = 0.0);
         let mut squares = vec![0.0; if kappa > 0.0 { out.len() } else { 0 }];
         // Tree-major: one tree's nodes stay in cache across the chunk's rows.
+        // Rows walk down a tree `ROWS` at a time, a level for each in turn,
+        // so that the walks' node reads overlap instead of each waiting on
+        // the last (one walk is a chain of dependent loads); each row's
+        // leaf is then added as a walk alone would add it.
+        const ROWS: usize = 8;
+        let mut leaves = [0usize; ROWS];
         for t in &self.trees {
-            for (xr, or) in x.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
-                t.add_into(xr, or);
+            for (xs, os) in x.chunks(ROWS * d).zip(out.chunks_mut(ROWS * m)) {
+                let rows = xs.len() / d;
+                let mut at = [0usize; ROWS];
+                let mut walking = rows;
+                let mut lanes: [usize; ROWS] = std::array::from_fn(|k| k);
+                while walking > 0 {
+                    let mut k = 0;
+                    while k < walking {
+                        let r = lanes[k];
+                        match t.step(at[r], &xs[r * d..(r + 1) * d]) {
+                            Ok(child) => {
+                                at[r] = child;
+                                k += 1;
+                            }
+                            Err(leaf) => {
+                                leaves[r] = leaf;
+                                walking -= 1;
+                                lanes[k] = lanes[walking];
+                            }
+                        }
+                    }
+                }
+                for (r, or) in os.chunks_exact_mut(m).enumerate() {
+                    let v = t.values_at(leaves[r], m);
+                    or.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+                }
             }
             if kappa > 0.0 {
                 for (xr, qr) in x.chunks_exact(d).zip(squares.chunks_exact_mut(m)) {
