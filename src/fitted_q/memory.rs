@@ -118,21 +118,36 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     // regression targets and the trees being grown; cross-fitting keeps
     // the two folds' sets beside the new one.
     let q_sets = if p.cross_fit { 3.0 } else { 2.0 };
+    // With `split_budgets`, the trees grow on a copy of the scored
+    // outputs alone (the share `scored` of them), beside the targets.
+    let scored = match (p.budget_mode, p.regressor.split_budgets) {
+        (BudgetMode::Axis, s) if s >= 2 && (s as f64) < k => s as f64 / k,
+        _ => 1.0,
+    };
+    let scored_copy = |rows: f64, outputs: f64| {
+        if scored < 1.0 {
+            rows * outputs * scored * f64s
+        } else {
+            0.0
+        }
+    };
     let q_fit = data
         + targets
         + chunk
         + q_sets * q_set
         + largest * 2.0 * k * f64s
+        + scored_copy(largest, outputs)
         + feature_rows(largest)
-        + growing(largest * rows_per, outputs, q_cap)
+        + growing(largest * rows_per, outputs * scored, q_cap)
         + kept;
     // Fitting π and b: the final Q-functions, the π/b targets and trees.
     let pi_fit = data
         + q_set
         + n * k * 2.0 * a * f64s
+        + scored_copy(n, pi_b_outputs)
         + policy_chunk
         + feature_rows(n)
-        + growing(n * rows_per, pi_b_outputs, pi_b_cap)
+        + growing(n * rows_per, pi_b_outputs * scored, pi_b_cap)
         + pi_b
         + kept;
     // Saving: every forest, and the file's bytes.
