@@ -1543,7 +1543,7 @@ components:
           description: FTQ's cost weight (reward - lambda * cost); 0 for BFTQ and Lagrangian models (whose prices are `lambdas`).
           type: number
         mode:
-          description: The execution mode of every decision of this server (`--mode`).
+          description: The execution mode of every decision of this server (`--mode`) on a BFTQ model; FTQ and Lagrangian models decide the same in both (their decisions' `mode` is `greedy` or `lagrange`).
           enum: [fitted, hull]
         models:
           description: Every model loaded; the fields above describe the active one.
