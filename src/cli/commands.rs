@@ -175,8 +175,12 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
         let (reg, pred, solve) = r.split();
         let floors_s: f64 =
             r.floored.iter().map(|f| f.total_s).sum::<f64>() + r.prices.iter().map(|f| f.total_s).sum::<f64>();
+        let first_price = match model.info.params.lambdas.first() {
+            Some(l) => format!(" (its first price, λ = {l})"),
+            None => String::new(),
+        };
         eprintln!(
-            "{}: {} model, {} iterations{}, {:.2} s (regression {:.2} s, prediction {:.2} s, hull+SOLVE {:.2} s, π/b fit {:.2} s)",
+            "{}: {} model{first_price}, {} iterations{}, {:.2} s (regression {:.2} s, prediction {:.2} s, hull+SOLVE {:.2} s, π/b fit {:.2} s)",
             a.out.display(),
             model.info.params.algo,
             r.iterations.len(),
@@ -187,22 +191,31 @@ fn train_cmd(a: TrainArgs) -> Result<()> {
             solve,
             r.policy_fit_s
         );
-        for f in &r.floored {
+        // The other runs: price floors' variants, or a Lagrangian model's
+        // prices after the first (whose run is the line above).
+        let runs = r
+            .floored
+            .iter()
+            .map(|f| {
+                (
+                    format!("price floor {}", f.floor),
+                    f.iterations.len(),
+                    f.converged,
+                    f.total_s,
+                )
+            })
+            .chain(r.prices.iter().map(|f| {
+                (
+                    format!("price λ = {}", f.lambda),
+                    f.iterations.len(),
+                    f.converged,
+                    f.total_s,
+                )
+            }));
+        for (name, iterations, converged, total_s) in runs {
             eprintln!(
-                "  price floor {}: {} iterations{}, {:.2} s",
-                f.floor,
-                f.iterations.len(),
-                if f.converged { " (converged)" } else { "" },
-                f.total_s
-            );
-        }
-        for f in &r.prices {
-            eprintln!(
-                "  price λ = {}: {} iterations{}, {:.2} s",
-                f.lambda,
-                f.iterations.len(),
-                if f.converged { " (converged)" } else { "" },
-                f.total_s
+                "  {name}: {iterations} iterations{}, {total_s:.2} s",
+                if converged { " (converged)" } else { "" },
             );
         }
         if !r.floored.is_empty() || !r.prices.is_empty() {
