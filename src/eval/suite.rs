@@ -209,31 +209,19 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
     let eval_seed = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
     let mut out = Vec::new();
     let run = |m: &str| selected(cfg).contains(&m);
+    let at_budgets =
+        |policy: &BudgetedPolicy, mode| evaluate(policy, world, &cfg.budgets, cfg.episodes, mode, eval_seed);
     if run("bftq-fitted") || run("bftq-hull") {
         let bftq = train(world, cfg, transitions, seed, Algorithm::Bftq, &[])?;
         for (name, mode) in [("bftq-fitted", Mode::Fitted), ("bftq-hull", Mode::Hull)] {
             if run(name) {
-                out.push(evaluate(
-                    &bftq.policy,
-                    world,
-                    &cfg.budgets,
-                    cfg.episodes,
-                    mode,
-                    eval_seed,
-                )?);
+                out.push(at_budgets(&bftq.policy, mode)?);
             }
         }
     }
     if run("bftq-floors") {
         let floored = train(world, cfg, transitions, seed, Algorithm::Bftq, &cfg.floors)?;
-        out.push(evaluate(
-            &floored.policy,
-            world,
-            &cfg.budgets,
-            cfg.episodes,
-            Mode::Fitted,
-            eval_seed,
-        )?);
+        out.push(at_budgets(&floored.policy, Mode::Fitted)?);
     }
     if run("ftq") || run("lagrange") {
         let model = train(world, cfg, transitions, seed, Algorithm::Lagrange, &[])?;
@@ -241,14 +229,7 @@ fn methods(world: &World, cfg: &SuiteConfig, transitions: usize, seed: u64) -> c
             out.push(ftq_by_estimates(&model.policy, world, cfg, eval_seed)?);
         }
         if run("lagrange") {
-            out.push(evaluate(
-                &model.policy,
-                world,
-                &cfg.budgets,
-                cfg.episodes,
-                Mode::Fitted,
-                eval_seed,
-            )?);
+            out.push(at_budgets(&model.policy, Mode::Fitted)?);
         }
     }
     Ok(out)
