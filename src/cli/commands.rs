@@ -353,13 +353,19 @@ pub(super) fn say_results(results: &[BudgetResult], json: bool) -> Result<()> {
 
 /// A readable table of evaluation results.
 pub fn print_table(results: &[BudgetResult], out: &mut dyn Write) -> std::io::Result<()> {
-    writeln!(
+    // The model's own first-step estimates, where it made them.
+    let estimates = results.iter().all(|r| r.expected_cost_mean.is_some());
+    write!(
         out,
         "{:>8} {:>16} {:>16} {:>8} {:>8} {:>8} {:>8}",
         "budget", "reward (±95%)", "cost (±95%)", "r std", "c std", "length", "over β"
     )?;
+    if estimates {
+        write!(out, " {:>10} {:>10}", "expected r", "expected c")?;
+    }
+    writeln!(out)?;
     for r in results {
-        writeln!(
+        write!(
             out,
             "{:>8.3} {:>9.4} ±{:<6.4} {:>9.4} ±{:<6.4} {:>8.4} {:>8.4} {:>8.2} {:>7.1}%",
             r.budget,
@@ -372,6 +378,10 @@ pub fn print_table(results: &[BudgetResult], out: &mut dyn Write) -> std::io::Re
             r.length_mean,
             100.0 * r.over_budget_fraction
         )?;
+        if let (true, Some(er), Some(ec)) = (estimates, r.expected_reward_mean, r.expected_cost_mean) {
+            write!(out, " {er:>10.4} {ec:>10.4}")?;
+        }
+        writeln!(out)?;
     }
     Ok(())
 }

@@ -193,6 +193,12 @@ fn play_one(client: &mut Client, world: &dyn Env, budget: f64, seed: u64) -> Res
                 world.n_actions()
             );
         }
+        if t == 0 {
+            ep.estimate = acted["expected_reward"]
+                .as_f64()
+                .zip(acted["expected_cost"].as_f64())
+                .map(|(r, c)| [r, c]);
+        }
         let step = world.step(&state, action, &mut rng);
         ep.reward += step.reward;
         ep.cost += step.cost;

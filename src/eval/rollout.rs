@@ -36,6 +36,9 @@ pub struct Episode {
     pub length: usize,
     /// The state the episode ended in.
     pub last_state: Vec<f64>,
+    /// The policy's own estimates at the first step, `[expected_reward,
+    /// expected_cost]` of its decision (none where no model decided).
+    pub estimate: Option<[f64; 2]>,
     /// Every step, when asked for.
     pub steps: Vec<StepRecord>,
 }
@@ -49,6 +52,7 @@ impl Episode {
             length: 0,
             last_state: Vec::new(),
             steps: Vec::new(),
+            estimate: None,
         }
     }
 }
@@ -70,6 +74,9 @@ pub fn rollout(
     let mut ep = Episode::empty();
     for _ in 0..env.horizon() {
         let d = stepper.decide(policy, &state, mode)?;
+        if ep.length == 0 {
+            ep.estimate = Some([d.expected_reward, d.expected_cost]);
+        }
         let step = env.step(&state, d.action, &mut world);
         ep.reward += step.reward;
         ep.cost += step.cost;
@@ -111,6 +118,14 @@ pub struct BudgetResult {
     pub length_mean: f64,
     /// Fraction of episodes whose cost exceeded the budget.
     pub over_budget_fraction: f64,
+    /// The mean over the episodes of the policy's own first-step estimate
+    /// of the reward (discounted by its γ) and of the cost (by its γ_c):
+    /// what it expected to earn and spend, beside what it did. Left out
+    /// where no model's estimates were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_reward_mean: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_cost_mean: Option<f64>,
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -132,6 +147,8 @@ impl BudgetResult {
         let (reward_mean, reward_std) = mean_std(&rewards);
         let (cost_mean, cost_std) = mean_std(&costs);
         let n = episodes.len() as f64;
+        let estimates: Option<Vec<[f64; 2]>> = episodes.iter().map(|e| e.estimate).collect();
+        let estimate = |k: usize| estimates.as_ref().map(|v| v.iter().map(|e| e[k]).sum::<f64>() / n);
         BudgetResult {
             budget,
             reward_mean,
@@ -143,6 +160,8 @@ impl BudgetResult {
             cost_ci95: 1.96 * cost_std / n.sqrt(),
             length_mean: episodes.iter().map(|e| e.length as f64).sum::<f64>() / n,
             over_budget_fraction: costs.iter().filter(|c| **c > budget + 1e-12).count() as f64 / n,
+            expected_reward_mean: estimate(0),
+            expected_cost_mean: estimate(1),
         }
     }
 }
@@ -225,6 +244,22 @@ mod tests {
     }
 
     #[test]
+    fn results_without_a_model_have_no_estimates() {
+        let mut ep = Episode::empty();
+        ep.length = 1;
+        let r = BudgetResult::of(0.1, &[ep.clone()]);
+        assert_eq!((r.expected_reward_mean, r.expected_cost_mean), (None, None));
+        let json = serde_json::to_value(&r).expect("serializes");
+        assert!(json.get("expected_cost_mean").is_none(), "{json}");
+        // One episode without an estimate leaves the mean out.
+        let mut with = ep.clone();
+        with.estimate = Some([0.5, 0.25]);
+        let r = BudgetResult::of(0.1, &[with.clone(), with.clone()]);
+        assert_eq!((r.expected_reward_mean, r.expected_cost_mean), (Some(0.5), Some(0.25)));
+        assert_eq!(BudgetResult::of(0.1, &[with, ep]).expected_cost_mean, None);
+    }
+
+    #[test]
     fn episodes_keep_the_floor_their_first_step_picked() {
         // At β = 0.05 the plain policy earns 0.275 (it spends in both
         // outcomes); floor 2 keeps the budget for s1 and earns 0.5 for the
@@ -240,6 +275,13 @@ mod tests {
                 // 8,000 episodes: within two 95% half-widths (4 standard errors).
                 assert!((r.reward_mean - want).abs() < 2.0 * r.reward_ci95, "{mode:?} {r:?}");
                 assert!((r.cost_mean - 0.05).abs() < 2.0 * r.cost_ci95, "{mode:?} {r:?}");
+                // The first step's own estimates are exact here (up to the leaves' f32 rounding): every
+                // episode expected what the mixture earns and spends.
+                let (er, ec) = (
+                    r.expected_reward_mean.expect("a model decided"),
+                    r.expected_cost_mean.expect("estimated"),
+                );
+                assert!((er - want).abs() < 1e-6 && (ec - 0.05).abs() < 1e-6, "{mode:?} {r:?}");
             }
         }
     }

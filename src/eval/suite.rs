@@ -109,6 +109,10 @@ pub struct SuiteRow {
     pub gap_at_budget: f64,
     /// Mean over worlds of the optimum's reward at the cost spent minus the reward.
     pub gap_at_cost: f64,
+    /// Mean over worlds of the method's own first-step estimate of the
+    /// cost (what it expected to spend, beside `cost_mean`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_cost_mean: Option<f64>,
     /// Per world, in world order.
     pub per_world: Vec<BudgetResult>,
 }
@@ -377,6 +381,11 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
                     worlds_over_budget: per_world.iter().filter(|r| r.cost_mean - budget > r.cost_ci95).count(),
                     gap_at_budget: mean(&|w, r| optima[w].reward_at_budget[j] - r.reward_mean),
                     gap_at_cost: mean(&|w, r| reward_at_cost(&optima[w].frontier, r.cost_mean) - r.reward_mean),
+                    expected_cost_mean: per_world
+                        .iter()
+                        .map(|r| r.expected_cost_mean)
+                        .sum::<Option<f64>>()
+                        .map(|s| s / n),
                     per_world,
                 });
             }
@@ -392,12 +401,12 @@ pub fn suite(cfg: &SuiteConfig, tick: &mut SuiteTick<'_>) -> crate::Result<Suite
 /// The suite's table: one row per method, batch size and budget.
 pub fn suite_table(report: &SuiteReport) -> String {
     let mut out = String::from(
-        "| method | transitions | β | reward | cost | overspend (mean) | overspend (worst) | worlds over β + CI | gap at β | gap at cost |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| method | transitions | β | reward | cost | overspend (mean) | overspend (worst) | worlds over β + CI | gap at β | gap at cost | expected cost |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in &report.rows {
         out.push_str(&format!(
-            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} | {:+.3} | {} | {:+.3} | {:+.3} |\n",
+            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} | {:+.3} | {} | {:+.3} | {:+.3} | {} |\n",
             r.method,
             r.transitions,
             r.budget,
@@ -407,7 +416,8 @@ pub fn suite_table(report: &SuiteReport) -> String {
             r.overspend_worst,
             r.worlds_over_budget,
             r.gap_at_budget,
-            r.gap_at_cost
+            r.gap_at_cost,
+            r.expected_cost_mean.map_or("—".to_string(), |c| format!("{c:.3}"))
         ));
     }
     out
