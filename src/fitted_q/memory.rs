@@ -96,7 +96,12 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     let growing = |rows: f64, outputs: f64, cap: f64| {
         let copy = rows * (inputs + outputs) * f64s;
         let copied = (COPY_MIN_BYTES as f64..=COPY_BYTES as f64).contains(&copy);
-        let rows_held = if copied { copy } else { rows * 4.0 };
+        // The copy holds the targets in single precision.
+        let rows_held = if copied {
+            rows * (inputs * f64s + outputs * 4.0)
+        } else {
+            rows * 4.0
+        };
         let open = if rows / p.regressor.min_leaf.max(1) as f64 > cap {
             cap * 2.0 * outputs * f64s
         } else {

@@ -315,9 +315,12 @@ fn a_leaf_cap_bounds_every_tree_and_changes_nothing_where_it_cannot_bind() {
 }
 
 #[test]
-fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
+fn growing_on_a_copy_of_the_rows_is_the_fit_of_their_single_precision_targets() {
     use super::tree::{FitInput, Splitter};
     let (x, y) = smooth_problem(2000, 8);
+    // The copy holds the targets in single precision, summed in double.
+    let single: Vec<f64> = y.iter().map(|&v| f64::from(v as f32)).collect();
+    assert!(single != y, "the problem's targets are not all single precision");
     let weights = [1.0, 2.0];
     for (splitter, max_leaves) in [
         (Splitter::Random { candidates: 2 }, 0),
@@ -325,10 +328,10 @@ fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
         (Splitter::Best, 0),
         (Splitter::Best, 40),
     ] {
-        let fit = |most: usize| {
+        let fit = |y: &[f64], most: usize| {
             let input = FitInput {
                 x: Rows::new(&x, 2),
-                y: Rows::new(&y, 2),
+                y: Rows::new(y, 2),
                 weights: &weights,
                 min_leaf: 3,
                 max_depth: 0,
@@ -339,13 +342,26 @@ fn growing_on_a_copy_of_the_rows_changes_no_bit_of_a_tree() {
             Tree::fit(&input, &mut Rng::new(5))
         };
         // 2,000 rows of 4 values: 64,000 bytes.
-        let (indexed, copied) = (fit(63_999), fit(64_000));
+        let (indexed, copied) = (fit(&y, 63_999), fit(&y, 64_000));
         assert!(
             indexed.node_count() > 20,
             "{splitter:?}: a tree of {} nodes",
             indexed.node_count()
         );
-        assert_eq!(indexed, copied, "{splitter:?}, max leaves {max_leaves}");
+        // Bit for bit the fit of the rounded targets read through indices.
+        assert_eq!(fit(&single, 63_999), copied, "{splitter:?}, max leaves {max_leaves}");
+        // And the double-precision fit's splits, its leaves within rounding.
+        assert_eq!(indexed.node_count(), copied.node_count(), "{splitter:?}");
+        for row in x.chunks_exact(2) {
+            let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+            indexed.add_into(row, &mut a);
+            copied.add_into(row, &mut b);
+            // A leaf's mean of rounded targets: a few single-precision ulps.
+            assert!(
+                a.iter().zip(&b).all(|(p, q)| (p - q).abs() <= 1e-6 * (1.0 + p.abs())),
+                "{a:?} {b:?}"
+            );
+        }
     }
 }
 

@@ -88,7 +88,7 @@ impl Tree {
         if input.copy_bytes.contains(&n.saturating_mul(d + m).saturating_mul(8)) {
             let rows = Copied {
                 x: input.x.data.to_vec(),
-                y: input.y.data.to_vec(),
+                y: input.y.data.iter().map(|&v| v as f32).collect(),
                 n,
                 d,
                 m,
@@ -241,8 +241,8 @@ trait Layout {
     fn len(&self) -> usize;
     /// Inputs of the row at position `i`.
     fn x(&self, i: usize) -> &[f64];
-    /// Targets of the row at position `i`.
-    fn y(&self, i: usize) -> &[f64];
+    /// Adds the targets of the row at position `i` to `out`.
+    fn add_y(&self, i: usize, out: &mut [f64]);
     fn swap(&mut self, i: usize, j: usize);
 }
 
@@ -265,8 +265,10 @@ impl Layout for Indexed<'_> {
     }
 
     #[inline]
-    fn y(&self, i: usize) -> &[f64] {
-        self.y.row(self.idx[i] as usize)
+    fn add_y(&self, i: usize, out: &mut [f64]) {
+        out.iter_mut()
+            .zip(self.y.row(self.idx[i] as usize))
+            .for_each(|(o, v)| *o += v);
     }
 
     #[inline]
@@ -278,11 +280,11 @@ impl Layout for Indexed<'_> {
 /// A copy of the rows that splits permute in place: a node's rows are
 /// contiguous in memory, so the split scores read them as a stream (they
 /// waited on scattered reads of the targets for most of a large fit).
-/// The rows sit in the order [`Indexed`] would read them, so a tree is the
-/// same bit for bit either way.
+/// The targets are copied in single precision, as the leaves keep them,
+/// which halves the bytes the scores stream; their sums stay double.
 struct Copied {
     x: Vec<f64>,
-    y: Vec<f64>,
+    y: Vec<f32>,
     n: usize,
     d: usize,
     m: usize,
@@ -299,8 +301,10 @@ impl Layout for Copied {
     }
 
     #[inline]
-    fn y(&self, i: usize) -> &[f64] {
-        &self.y[i * self.m..(i + 1) * self.m]
+    fn add_y(&self, i: usize, out: &mut [f64]) {
+        out.iter_mut()
+            .zip(&self.y[i * self.m..(i + 1) * self.m])
+            .for_each(|(o, v)| *o += f64::from(*v));
     }
 
     #[inline]
@@ -314,7 +318,7 @@ impl Layout for Copied {
 
 /// Swaps rows `i` and `j` (`i != j`) of a row-major matrix of `width` columns.
 #[inline]
-fn swap_rows(data: &mut [f64], width: usize, i: usize, j: usize) {
+fn swap_rows<T>(data: &mut [T], width: usize, i: usize, j: usize) {
     let (a, b) = (i.min(j), i.max(j));
     let (head, tail) = data.split_at_mut(b * width);
     head[a * width..(a + 1) * width].swap_with_slice(&mut tail[..width]);
@@ -400,7 +404,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
         let (n, m) = (self.rows.len(), self.input.y.cols);
         let mut sum = vec![0.0; m];
         for i in 0..n {
-            sum.iter_mut().zip(self.rows.y(i)).for_each(|(o, v)| *o += v);
+            self.rows.add_y(i, &mut sum);
         }
         // Leaves of at least `min_leaf` rows: at most n / min_leaf of them,
         // and at most 2^max_depth; a cap above either never binds, and the
@@ -577,7 +581,7 @@ fn best_exact<L: Layout>(
         left.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..n - 1 {
             let (xv, r) = s.order[i];
-            left.iter_mut().zip(rows.y(r as usize)).for_each(|(o, v)| *o += v);
+            rows.add_y(r as usize, &mut left);
             let n_left = i + 1;
             let next = s.order[i + 1].0;
             if n_left < min_leaf || n - n_left < min_leaf || xv == next {
@@ -645,11 +649,11 @@ fn best_random<L: Layout>(
     s.n_left.clear();
     s.n_left.resize(k, 0);
     for i in range.clone() {
-        let (x, y) = (rows.x(i), rows.y(i));
+        let x = rows.x(i);
         for (c, &(f, t)) in s.candidates.iter().enumerate() {
             if x[f] <= t {
                 s.n_left[c] += 1;
-                s.left[c * m..(c + 1) * m].iter_mut().zip(y).for_each(|(o, v)| *o += v);
+                rows.add_y(i, &mut s.left[c * m..(c + 1) * m]);
             }
         }
     }
