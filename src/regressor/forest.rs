@@ -28,8 +28,9 @@ pub struct Forest {
 
 /// A tree grows on a copy of its rows (inputs and targets) when they take
 /// from [`COPY_MIN_BYTES`] to this in double precision: each of the trees
-/// growing at once holds one (its targets in single precision). At the default settings, a Q-function of 100,000 to 700,000 rows of
-/// its action and π/b of 35,000 to 250,000 states.
+/// growing at once holds one (its targets in single precision). At the
+/// default settings, a Q-function of 100,000 to 700,000 rows of its action
+/// and π/b of 35,000 to 250,000 states.
 pub(crate) const COPY_BYTES: usize = 256 << 20;
 
 /// Rows smaller than this are read through their indices: they stay in the

@@ -52,7 +52,8 @@ pub(crate) struct FitInput<'a> {
     /// Leaves per tree at most, 0 for no cap.
     pub max_leaves: usize,
     /// A tree whose rows (inputs and targets) take a number of bytes in
-    /// this range grows on a copy of them kept in node order ([`Copied`]).
+    /// this range, counted in double precision, grows on a copy of them
+    /// kept in node order ([`Copied`]), its targets in single precision.
     pub copy_bytes: std::ops::RangeInclusive<usize>,
 }
 
