@@ -238,6 +238,14 @@ pub struct TrainArgs {
     /// choices. [default: true with --algo lagrange, else false]
     #[arg(long)]
     pub cross_fit: Option<bool>,
+    /// Lagrangian model: the Q-functions' leaves also keep their rows'
+    /// linear trend, which the first step reads for each price's estimates
+    /// (a leaf's mean is the value at its rows' centre, not at the edge of
+    /// the states where episodes often start): more reward for small
+    /// batches, optimistic on large ones (docs/quality.md). Config key
+    /// `regressor.leaf_trends`. [default: false]
+    #[arg(long)]
+    pub leaf_trends: Option<bool>,
     /// BFTQ: read every Q_c as the trees' mean plus this many times their
     /// standard deviation (an upper bound where they disagree on the cost),
     /// in training and serving. [default: 0]

@@ -51,8 +51,19 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     let (mut p, config_keys) = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+            // The keys it sets, the regressor's as `regressor.KEY`.
             let keys: Vec<String> = serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&text)
-                .map(|m| m.keys().cloned().collect())
+                .map(|m| {
+                    let nested = m
+                        .get("regressor")
+                        .and_then(|r| r.as_object())
+                        .into_iter()
+                        .flat_map(|r| r.keys());
+                    m.keys()
+                        .cloned()
+                        .chain(nested.map(|k| format!("regressor.{k}")))
+                        .collect()
+                })
                 .unwrap_or_default();
             let p = serde_json::from_str::<TrainParams>(&text).with_context(|| format!("{}", path.display()))?;
             (p, keys)
@@ -111,6 +122,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     }
     if let Some(v) = a.split_budgets {
         p.regressor.split_budgets = v;
+    }
+    if let Some(v) = a.leaf_trends {
+        p.regressor.leaf_trends = v;
     }
     if a.actions.is_some() {
         p.actions = a.actions;
@@ -273,7 +287,7 @@ fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
     let part =
         |name: &str, floor: f64, action: Option<&str>, m: &crate::policy::BudgetModel| -> Result<serde_json::Value> {
             let f = m.forest();
-            Ok(serde_json::json!({
+            let mut v = serde_json::json!({
                 "part": name,
                 key: floor,
                 "action": action,
@@ -282,7 +296,11 @@ fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
                 "leaves": f.leaf_count(),
                 "values_per_leaf": f.n_outputs(),
                 "bytes": postcard::to_stdvec(f)?.len(),
-            }))
+            });
+            if f.has_trends() {
+                v["trend_bytes"] = serde_json::json!(postcard::to_stdvec(&f.trends())?.len());
+            }
+            Ok(v)
         };
     let mut parts = Vec::new();
     let q_parts = |q: &crate::policy::QFunctions, floor: f64, parts: &mut Vec<serde_json::Value>| -> Result<()> {

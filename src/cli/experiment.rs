@@ -95,6 +95,11 @@ pub struct ExperimentArgs {
     /// lagrange (trained as one Lagrangian model), false for BFTQ]
     #[arg(long)]
     pub cross_fit: Option<bool>,
+    /// Suite: leaf trends for `lagrange` and `ftq`, as `bftq train
+    /// --leaf-trends` (`ftq` plays its prices by their means: the same
+    /// results; the BFTQ methods never have them). [default: false]
+    #[arg(long)]
+    pub leaf_trends: Option<bool>,
     /// World JSON for fig6; default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -216,6 +221,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     if let Some(v) = a.cross_fit {
         cfg.train.cross_fit = v;
         cfg.lagrange_cross_fit = v;
+    }
+    if let Some(v) = a.leaf_trends {
+        cfg.lagrange_leaf_trends = v;
     }
     cfg
 }

@@ -52,6 +52,10 @@ pub struct SuiteConfig {
     /// lagrange`'s default); `train.cross_fit` is the BFTQ methods'.
     #[serde(default = "yes")]
     pub lagrange_cross_fit: bool,
+    /// Leaf trends for `lagrange` and `ftq` (`bftq train --leaf-trends`);
+    /// the BFTQ methods never have them.
+    #[serde(default)]
+    pub lagrange_leaf_trends: bool,
     /// The LP optimum's settings (its seed is the suite's).
     pub optimum_spacing: f64,
     pub optimum_episodes: usize,
@@ -73,6 +77,7 @@ impl Default for SuiteConfig {
             floors: vec![1.0, 2.0, 4.0],
             train: TrainParams::default(),
             lagrange_cross_fit: true,
+            lagrange_leaf_trends: false,
             optimum_spacing: 0.25,
             optimum_episodes: 2000,
             seed: 0,
@@ -193,6 +198,10 @@ fn train(
         action_names: Some(world.action_names()),
         // No bound on a Lagrangian model's cost: the setting is BFTQ's.
         cost_kappa: if lagrange { 0.0 } else { cfg.train.cost_kappa },
+        regressor: crate::params::ForestParams {
+            leaf_trends: lagrange && cfg.lagrange_leaf_trends,
+            ..cfg.train.regressor
+        },
         ..cfg.train.clone()
     };
     Model::train(&batch, params, &mut ())

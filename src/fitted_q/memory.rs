@@ -62,11 +62,23 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     };
     let q_cap = cap_of(p.regressor.max_leaves);
     let pi_b_cap = cap_of(params.forest().for_policy().get().max_leaves);
-    let forest = |rows: f64, outputs: f64, cap: f64| {
-        trees * (rows / leaf_rows).clamp(1.0, cap) * (outputs * 4.0 + 2.0 * NODE_BYTES)
+    let forest = |rows: f64, values: f64, cap: f64| {
+        trees * (rows / leaf_rows).clamp(1.0, cap) * (values * 4.0 + 2.0 * NODE_BYTES)
     };
+    // A Q-function's leaf: its outputs, and with trends their block (the
+    // centre and box of its rows, slopes and target range).
+    let inputs = match p.budget_mode {
+        BudgetMode::Axis => d,
+        BudgetMode::Feature => d + 1.0,
+    };
+    let q_values = outputs
+        + if p.regressor.leaf_trends {
+            3.0 * inputs + outputs * (inputs + 2.0)
+        } else {
+            0.0
+        };
     let q_set: f64 = (0..n_actions)
-        .map(|i| forest(batch_count(batch, i) as f64 * rows_per, outputs, q_cap))
+        .map(|i| forest(batch_count(batch, i) as f64 * rows_per, q_values, q_cap))
         .sum();
     let pi_b_outputs = match p.budget_mode {
         BudgetMode::Axis => 2.0 * a * k,
@@ -88,10 +100,6 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     let targets = n * 2.0 * k * f64s;
     // Per tree growing: its row indices, or the copy of its rows when their
     // size is in the copied range (`COPY_MIN_BYTES..=COPY_BYTES`).
-    let inputs = match p.budget_mode {
-        BudgetMode::Axis => d,
-        BudgetMode::Feature => d + 1.0,
-    };
     // A tree grown best first also holds its open nodes' two sums each.
     let growing = |rows: f64, outputs: f64, cap: f64| {
         let copy = rows * (inputs + outputs) * f64s;

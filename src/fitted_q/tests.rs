@@ -28,6 +28,7 @@ pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
             max_leaves: 0,
             policy_max_leaves: None,
             split_budgets: 0,
+            leaf_trends: false,
         },
         ..TrainParams::default()
     }
@@ -329,6 +330,7 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         max_leaves: 0,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid");

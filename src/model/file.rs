@@ -7,7 +7,7 @@ use postcard::ser_flavors;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::record::{LagrangeTail, Record, RecordRef, TailRef};
+use super::record::{LagrangeTail, Record, RecordRef, TailRef, Trends, trends_of};
 use crate::dataset::Summary;
 use crate::fitted_q::TrainReport;
 use crate::hash::{Fnv64, fnv1a64};
@@ -24,8 +24,10 @@ const MAGIC: &[u8; 8] = b"BFTQMODL";
 /// 2's layout (the variants may be none), which a build that does not know
 /// the bound refuses instead of serving the mean. A Lagrangian model as
 /// format 4: the record of its first price, then its other prices and its
-/// free actions.
-pub const FORMAT_VERSION: u32 = 4;
+/// free actions. A Lagrangian model whose leaves hold linear trends
+/// (`leaf_trends`) as format 5: format 4's payload, then the trends, which a
+/// build that does not know them refuses instead of serving the means.
+pub const FORMAT_VERSION: u32 = 5;
 const HEADER: usize = 8 + 4 + 8;
 
 /// A model file that cannot be written or read.
@@ -94,7 +96,10 @@ impl Model {
         };
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
         let (record, tail) = RecordRef::of(&self.policy, self.info.params.lambda);
-        let version = if matches!(tail, TailRef::Lagrange(_)) {
+        let trends = trends_of(&self.policy);
+        let version = if trends.is_some() {
+            5
+        } else if matches!(tail, TailRef::Lagrange(_)) {
             4
         } else if self.info.params.cost_kappa > 0.0 {
             3
@@ -110,7 +115,11 @@ impl Model {
         } else {
             size(postcard::serialize_with_flavor(&tail, ser_flavors::Size::default()))?
         };
-        let payload_len = 8 + info.len() + record_len + floored_len;
+        let trends_len = match &trends {
+            Some(t) => size(postcard::serialize_with_flavor(t, ser_flavors::Size::default()))?,
+            None => 0,
+        };
+        let payload_len = 8 + info.len() + record_len + floored_len + trends_len;
         let mut w = std::io::BufWriter::with_capacity(1 << 16, w);
         w.write_all(MAGIC).map_err(io)?;
         w.write_all(&u32::to_le_bytes(version)).map_err(io)?;
@@ -127,6 +136,9 @@ impl Model {
         let mut serialized = postcard::to_io(&record, &mut payload).map(|_| ());
         if serialized.is_ok() && version > 1 {
             serialized = postcard::to_io(&tail, &mut payload).map(|_| ());
+        }
+        if let (true, Some(t)) = (serialized.is_ok(), &trends) {
+            serialized = postcard::to_io(t, &mut payload).map(|_| ());
         }
         if let Err(e) = serialized {
             return Err(match payload.error.take() {
@@ -240,11 +252,20 @@ impl Model {
             return Err(corrupt(format!("format {version} with cost_kappa {kappa}")));
         }
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
-        let (record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
+        let (mut record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
         let (mut floored, mut lagrange) = (Vec::new(), None);
-        if version == 4 {
-            let tail: LagrangeTail;
+        let invalid = |reason| ModelError::Invalid {
+            path: path.clone(),
+            reason,
+        };
+        if version >= 4 {
+            let mut tail: LagrangeTail;
             (tail, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
+            if version == 5 {
+                let trends: Trends;
+                (trends, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
+                record.attach_trends(Some(&mut tail), trends).map_err(invalid)?;
+            }
             lagrange = Some(tail);
         } else if version >= 2 {
             (floored, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
@@ -255,10 +276,6 @@ impl Model {
         if !rest.is_empty() {
             return Err(corrupt(format!("{} bytes after the policy", rest.len())));
         }
-        let invalid = |reason| ModelError::Invalid {
-            path: path.clone(),
-            reason,
-        };
         let policy = record
             .into_policy(floored, lagrange)
             .map_err(invalid)?
@@ -287,6 +304,9 @@ impl Model {
         postcard::to_io(&record, &mut h).map_err(encode)?;
         if !tail.is_empty() {
             postcard::to_io(&tail, &mut h).map_err(encode)?;
+        }
+        if let Some(t) = trends_of(&self.policy) {
+            postcard::to_io(&t, &mut h).map_err(encode)?;
         }
         let mut h = h.hash;
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);

@@ -14,6 +14,10 @@
 //! build that does not know floors refuses. Format 4 is a Lagrangian
 //! model: algorithm `lagrange`, `lambda` and `q` its first price's, no
 //! π and b, then [`LagrangeTail`] (its other prices and the free actions).
+//! Format 5 is format 4 whose Q-functions' leaves hold linear trends
+//! (`leaf_trends`): format 4's bytes, then [`Trends`], every tree's trend
+//! values (price, action, tree), which a build that does not read them
+//! refuses instead of serving the means alone.
 
 use serde::{Deserialize, Serialize};
 
@@ -66,6 +70,24 @@ pub(super) struct LagrangeTailRef<'a> {
 pub(super) struct LagrangeTail {
     prices: Vec<Price>,
     free: Vec<bool>,
+}
+
+/// Every tree's leaf trends of a Lagrangian model: per price, per action,
+/// per tree, its trend values ([`crate::regressor::Tree`]).
+pub(super) type Trends = Vec<Vec<Vec<Vec<f32>>>>;
+
+/// The trends of a Lagrangian policy's Q-functions as written (borrowed),
+/// or `None` when no leaf has one.
+pub(super) fn trends_of(policy: &BudgetedPolicy) -> Option<Vec<Vec<Vec<&[f32]>>>> {
+    let Kind::Lagrange { prices } = policy.kind() else {
+        return None;
+    };
+    prices.iter().any(|p| p.q.has_trends()).then(|| {
+        prices
+            .iter()
+            .map(|p| p.q.models().iter().map(|m| m.forest().trends()).collect())
+            .collect()
+    })
 }
 
 impl TailRef<'_> {
@@ -122,6 +144,21 @@ impl<'a> RecordRef<'a> {
 }
 
 impl Record {
+    /// Gives a Lagrangian record and its tail the trends read after them
+    /// (format 5), price by price; checked with the trees when the policy
+    /// is assembled.
+    pub(super) fn attach_trends(&mut self, tail: Option<&mut LagrangeTail>, trends: Trends) -> Result<(), String> {
+        let Some(tail) = tail else {
+            return Err("leaf trends without Lagrangian prices".into());
+        };
+        let n = 1 + tail.prices.len();
+        if trends.len() != n {
+            return Err(format!("leaf trends for {} prices of {n}", trends.len()));
+        }
+        let qs = std::iter::once(&mut self.q).chain(tail.prices.iter_mut().map(|p| &mut p.q));
+        qs.zip(trends).try_for_each(|(q, t)| q.set_trends(t))
+    }
+
     /// The policy of a record and the variants read after it.
     pub(super) fn into_policy(
         self,

@@ -402,3 +402,137 @@ fn craft(version: u32, info: &[u8], policy: &[u8]) -> Vec<u8> {
     file.extend(fnv1a64(&payload).to_le_bytes());
     file
 }
+
+fn lagrange_model_with_trends(lambdas: Vec<f64>) -> Model {
+    let mut p = TrainParams {
+        algo: crate::params::Algorithm::Lagrange,
+        lambdas,
+        ..TrainParams::default()
+    };
+    p.regressor.leaf_trends = true;
+    model_of(p)
+}
+
+#[test]
+fn leaf_trends_make_a_format_5_file_and_come_back_whole() {
+    let m = lagrange_model_with_trends(vec![0.0, 2.0, 20.0]);
+    assert!(m.policy.prices().iter().all(|p| p.q.has_trends()));
+    let bytes = m.to_bytes().expect("encodes");
+    assert_eq!(u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]), 5);
+    let back = Model::from_bytes(&bytes, "m").expect("loads");
+    assert_eq!(back, m);
+    assert_eq!(back.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+    // The same trees without trends: format 4, another fingerprint.
+    let plain = lagrange_model(vec![0.0, 2.0, 20.0]);
+    assert_ne!(plain.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+    // Crafted files, checksums right, refused whole.
+    let info = serde_json::to_vec(&m.info).expect("encodes");
+    let (record, tail) = RecordRef::of(&m.policy, m.info.params.lambda);
+    let head = [
+        postcard::to_stdvec(&record).expect("encodes"),
+        postcard::to_stdvec(&tail).expect("encodes"),
+    ]
+    .concat();
+    let trends: Vec<Vec<Vec<Vec<f32>>>> = super::record::trends_of(&m.policy)
+        .expect("trends")
+        .iter()
+        .map(|p| p.iter().map(|a| a.iter().map(|t| t.to_vec()).collect()).collect())
+        .collect();
+    let encoded = |t: &Vec<Vec<Vec<Vec<f32>>>>| [head.clone(), postcard::to_stdvec(t).expect("encodes")].concat();
+    assert_eq!(
+        Model::from_bytes(&craft(5, &info, &encoded(&trends)), "m").expect("loads"),
+        m
+    );
+    let mut one_price_short = trends.clone();
+    one_price_short.pop();
+    let mut one_value_short = trends.clone();
+    one_value_short[1][0][0].pop();
+    let mut inverted = trends.clone();
+    // The first leaf's box: centre, then its low corner (d = 3 here) and
+    // its high one; a low corner above the high one.
+    let d = m.policy.state_dim();
+    inverted[0][0][0][d] = inverted[0][0][0][2 * d] + 1.0;
+    for (t, want) in [
+        (one_price_short, "2 prices of 3"),
+        (one_value_short, "trends hold"),
+        (inverted, "inverted"),
+    ] {
+        let e = Model::from_bytes(&craft(5, &info, &encoded(&t)), "m").expect_err("refused");
+        assert!(
+            matches!(e, ModelError::Invalid { .. }) && e.to_string().contains(want),
+            "{want}: {e}"
+        );
+    }
+    // Format 5's bytes read as format 4: the trends are left over.
+    let e = Model::from_bytes(&craft(4, &info, &encoded(&trends)), "m").expect_err("refused");
+    assert!(e.to_string().contains("bytes after the policy"), "{e}");
+    // Only a Lagrangian model has them, and never with frozen trees.
+    for p in [
+        TrainParams::default(),
+        TrainParams {
+            algo: crate::params::Algorithm::Lagrange,
+            lambdas: vec![0.0],
+            freeze_after: 2,
+            ..TrainParams::default()
+        },
+    ] {
+        let mut p = p;
+        p.regressor.leaf_trends = true;
+        let e = p.check().expect_err("refused");
+        assert!(e.to_string().contains("leaf_trends"), "{e}");
+    }
+}
+
+#[test]
+fn a_lagrangian_first_step_reads_its_prices_at_their_trends() {
+    // The built-in world's start is the corner (0, 0) of its states.
+    let world = crate::env::World::paper_5x5();
+    let batch = crate::env::generate(&world, 3000, 4);
+    let train = |trends: bool| {
+        let mut p = TrainParams {
+            algo: crate::params::Algorithm::Lagrange,
+            lambdas: vec![0.0],
+            ..TrainParams::default()
+        };
+        p.regressor.leaf_trends = trends;
+        policy_of(&batch, p)
+    };
+    let (plain, trended) = (train(false), train(true));
+    let (mut means, mut trends) = (Vec::new(), Vec::new());
+    let q = &trended.prices()[0].q;
+    let grid = [0.0];
+    plain.prices()[0]
+        .q
+        .predict(&world.start, 2, &grid, &mut means, &mut Default::default());
+    q.predict_trends(&world.start, &grid, &mut trends);
+    // The same trees and means: the trends are read beside them.
+    let mut same = Vec::new();
+    q.predict(&world.start, 2, &grid, &mut same, &mut Default::default());
+    assert_eq!(same, means);
+    let mut rng = crate::rng::Rng::new(1);
+    let (a, b) = (
+        plain
+            .act(&world.start, 1.0, crate::policy::Mode::Fitted, &mut rng)
+            .expect("acts"),
+        trended
+            .act(&world.start, 1.0, crate::policy::Mode::Fitted, &mut rng)
+            .expect("acts"),
+    );
+    // One price: the first step plays its greedy action, by the means.
+    assert_eq!(a.action, b.action);
+    let i = 2 * a.action;
+    assert_eq!((a.expected_reward, a.expected_cost), (means[i], means[i + 1]));
+    assert_eq!((b.expected_reward, b.expected_cost), (trends[i], trends[i + 1]));
+    assert_ne!(trends[i + 1], means[i + 1]);
+    // A later step reads the means.
+    let later = trended
+        .decide(
+            &world.start,
+            1.0,
+            Some(b.floor.expect("a price").variant),
+            crate::policy::Mode::Fitted,
+            &mut rng,
+        )
+        .expect("acts");
+    assert_eq!(later.expected_cost, means[i + 1]);
+}

@@ -68,6 +68,15 @@ pub struct ForestParams {
     /// record when 0, which a record without it means.
     #[serde(skip_serializing_if = "is_uncapped")]
     pub split_budgets: usize,
+    /// Each leaf of the Q-functions also keeps the linear trend of its rows
+    /// (a ridge regression on their centred inputs, clamped to their box),
+    /// which a Lagrangian model's first step reads for its prices'
+    /// estimates: a leaf's mean is the value of its rows' centre, not of
+    /// the edge of the state space where an episode starts
+    /// (docs/quality.md). Never for π and b. Left out of a model's record
+    /// when false, which a record without it means.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub leaf_trends: bool,
 }
 
 fn is_uncapped(v: &usize) -> bool {
@@ -85,6 +94,7 @@ impl Default for ForestParams {
             max_leaves: DEFAULT_MAX_LEAVES,
             policy_max_leaves: Some(DEFAULT_POLICY_MAX_LEAVES),
             split_budgets: 0,
+            leaf_trends: false,
         }
     }
 }
@@ -135,6 +145,7 @@ impl ValidForestParams {
         let mut p = self.0;
         p.max_leaves = p.policy_max_leaves.unwrap_or(p.max_leaves);
         p.policy_max_leaves = None;
+        p.leaf_trends = false;
         ValidForestParams(p)
     }
 }

@@ -196,6 +196,20 @@ impl TrainParams {
                 self.cost_kappa,
             ));
         }
+        if self.regressor.leaf_trends && self.algo != Algorithm::Lagrange {
+            return Err(ParamsError::new(
+                "leaf_trends",
+                "false unless the algorithm is lagrange (its first step reads them)",
+                true,
+            ));
+        }
+        if self.regressor.leaf_trends && self.freeze_after > 0 {
+            return Err(ParamsError::new(
+                "leaf_trends",
+                "false with freeze_after (refitted leaves keep no trend)",
+                true,
+            ));
+        }
         if self.lambda != 0.0 && self.algo == Algorithm::Lagrange {
             return Err(ParamsError::new(
                 "lambda",

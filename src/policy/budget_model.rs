@@ -147,6 +147,28 @@ impl BudgetModel {
         }
     }
 
+    /// Predicts every grid budget for one state into `out` (`k x m`) from
+    /// the leaves' means and linear trends ([`Forest::predict_row_trends`]);
+    /// without trends, [`BudgetModel::predict_grid`]'s values.
+    pub fn predict_trends(&self, state: &[f64], grid: &[f64], out: &mut [f64]) {
+        match self.mode {
+            BudgetMode::Axis => self.forest.predict_row_trends(state, out),
+            BudgetMode::Feature => {
+                let mut x = state.to_vec();
+                x.push(0.0);
+                for (&b, dst) in grid.iter().zip(out.chunks_exact_mut(self.m)) {
+                    x[self.state_dim] = b;
+                    self.forest.predict_row_trends(&x, dst);
+                }
+            }
+        }
+    }
+
+    /// Sets the trees' leaf trends read from a model file, one per tree.
+    pub(crate) fn set_trends(&mut self, trends: Vec<Vec<f32>>) -> Result<(), String> {
+        self.forest.set_trends(trends)
+    }
+
     /// The largest magnitude output `j` (of the `m`) takes with a zero
     /// budget at any state: exact in the axis mode (the zero budget's
     /// outputs are leaf values of their own), an upper bound in the feature

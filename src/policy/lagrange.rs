@@ -85,10 +85,19 @@ impl BudgetedPolicy {
             d.floor = Some(floor(v.index()));
             return d;
         }
+        // Each price's greedy action by its Q-functions' means, its
+        // estimates from their trends where the leaves have them: a leaf's
+        // mean is the value at the centre of its rows, and an episode often
+        // starts at the edge of the states (docs/quality.md).
         let greedy: Vec<(usize, f64, f64)> = (0..prices.len())
             .map(|k| {
                 let (a, q_r, q_c, _) = greedy_of(k);
-                (a, q_r, q_c)
+                if !prices[k].q.has_trends() {
+                    return (a, q_r, q_c);
+                }
+                let mut block = Vec::new();
+                prices[k].q.predict_trends(state, &self.grid, &mut block);
+                (a, block[2 * a], block[2 * a + 1])
             })
             .collect();
         let mut points: Vec<Point> = greedy

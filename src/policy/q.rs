@@ -131,6 +131,39 @@ impl QFunctions {
         self.per_action[action].predict_pair_bound(state, grid, j, out, self.cost_kappa);
     }
 
+    /// Every action at every grid budget for one state, as
+    /// [`QFunctions::predict`] lays them out, from the leaves' means and
+    /// linear trends ([`BudgetModel::predict_trends`]; Q_c as the mean
+    /// reads it, with no bound).
+    pub fn predict_trends(&self, state: &[f64], grid: &[f64], out: &mut Vec<f64>) {
+        let k = grid.len();
+        out.resize(self.per_action.len() * k * 2, 0.0);
+        for (model, dst) in self.per_action.iter().zip(out.chunks_exact_mut(k * 2)) {
+            model.predict_trends(state, grid, dst);
+        }
+    }
+
+    /// Sets the leaves' trends read from a model file: per action, per
+    /// tree.
+    pub(crate) fn set_trends(&mut self, trends: Vec<Vec<Vec<f32>>>) -> Result<(), String> {
+        if trends.len() != self.per_action.len() {
+            return Err(format!(
+                "leaf trends for {} actions of {}",
+                trends.len(),
+                self.per_action.len()
+            ));
+        }
+        self.per_action
+            .iter_mut()
+            .zip(trends)
+            .try_for_each(|(m, t)| m.set_trends(t))
+    }
+
+    /// True when the leaves hold linear trends.
+    pub fn has_trends(&self) -> bool {
+        self.per_action.iter().any(|m| m.forest().has_trends())
+    }
+
     /// Checks models read from a file.
     pub(crate) fn validate(&self, state_dim: usize, n_actions: usize, k: usize) -> Result<(), String> {
         if self.per_action.len() != n_actions {

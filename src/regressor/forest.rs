@@ -61,6 +61,7 @@ impl ValidForestParams {
             min_leaf: p.min_leaf,
             max_depth: p.max_depth,
             max_leaves: p.max_leaves,
+            trends: p.leaf_trends,
             copy_bytes: COPY_MIN_BYTES..=COPY_BYTES,
             splitter: match p.kind {
                 RegressorKind::Tree => Splitter::Best,
@@ -185,6 +186,41 @@ impl Forest {
         }
         let inv = 1.0 / self.trees.len() as f64;
         out.iter_mut().for_each(|o| *o *= inv);
+    }
+
+    /// Predicts one row into `out` (`n_outputs` long) from each leaf's
+    /// mean plus its linear trend at the row, clamped to the box of the
+    /// leaf's rows ([`ForestParams::leaf_trends`]); a forest without
+    /// trends predicts as [`Forest::predict_row`].
+    ///
+    /// [`ForestParams::leaf_trends`]: crate::params::ForestParams::leaf_trends
+    pub fn predict_row_trends(&self, x: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for t in &self.trees {
+            t.add_trend_into(x, self.n_features, out);
+        }
+        let inv = 1.0 / self.trees.len() as f64;
+        out.iter_mut().for_each(|o| *o *= inv);
+    }
+
+    /// True when the leaves hold their rows' linear trends.
+    pub fn has_trends(&self) -> bool {
+        self.trees.iter().any(|t| !t.trends().is_empty())
+    }
+
+    /// Every tree's leaf trends, tree after tree (empty ones without).
+    pub(crate) fn trends(&self) -> Vec<&[f32]> {
+        self.trees.iter().map(Tree::trends).collect()
+    }
+
+    /// Sets the trees' leaf trends read from a model file, one per tree;
+    /// [`Forest::validate`] checks them.
+    pub(crate) fn set_trends(&mut self, trends: Vec<Vec<f32>>) -> Result<(), String> {
+        if trends.len() != self.trees.len() {
+            return Err(format!("trends for {} trees of {}", trends.len(), self.trees.len()));
+        }
+        self.trees.iter_mut().zip(trends).for_each(|(t, v)| t.set_trends(v));
+        Ok(())
     }
 
     /// Predicts outputs `offset..offset + out.len()` of one row into `out`:

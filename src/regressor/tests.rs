@@ -11,6 +11,7 @@ fn tree_params(min_leaf: usize) -> ValidForestParams {
         max_leaves: 0,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid")
@@ -76,6 +77,7 @@ fn extra(trees: usize) -> ValidForestParams {
         max_leaves: 0,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid")
@@ -169,6 +171,7 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         max_leaves: 0,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid");
@@ -200,6 +203,7 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         max_leaves: 0,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid")
@@ -254,6 +258,7 @@ fn capped(kind: RegressorKind, trees: usize, min_leaf: usize, max_leaves: usize)
         max_leaves,
         policy_max_leaves: None,
         split_budgets: 0,
+        leaf_trends: false,
     }
     .check()
     .expect("valid")
@@ -338,6 +343,7 @@ fn growing_on_a_copy_of_the_rows_is_the_fit_of_their_single_precision_targets() 
                 splitter,
                 max_leaves,
                 copy_bytes: 0..=most,
+                trends: false,
             };
             Tree::fit(&input, &mut Rng::new(5))
         };
@@ -415,4 +421,78 @@ fn a_refit_keeps_the_splits_and_takes_the_new_targets_means() {
         "{:?}",
         &c[..4]
     );
+}
+
+/// One CART tree of a single leaf over `x` (one input), with trends.
+fn one_leaf_with_trends(x: &[f64], y: &[f64]) -> Forest {
+    let p = ForestParams {
+        leaf_trends: true,
+        ..*tree_params(x.len()).get()
+    };
+    p.check().expect("valid").fit(Rows::new(x, 1), Rows::new(y, 1), 0)
+}
+
+fn trend_at(f: &Forest, x: f64) -> f64 {
+    let mut out = [0.0];
+    f.predict_row_trends(&[x], &mut out);
+    out[0]
+}
+
+#[test]
+fn a_leaf_trend_is_the_ridge_slope_of_its_rows_clamped_to_their_box_and_range() {
+    // y = 2x + 1 at x = 0..5: centre 2.5, mean 6, Σ(x - 2.5)² = 17.5 and
+    // Σ(x - 2.5)(y - 6) = 35, so the slope is 35 / (17.5 · 1.1) = 20 / 11.
+    let x = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
+    let f = one_leaf_with_trends(&x, &x.map(|v| 2.0 * v + 1.0));
+    assert_eq!(f.trees()[0].node_count(), 1);
+    assert!(f.has_trends());
+    let slope = 20.0 / 11.0;
+    assert!((trend_at(&f, 0.0) - (6.0 - 2.5 * slope)).abs() < 1e-5);
+    assert!((trend_at(&f, 5.0) - (6.0 + 2.5 * slope)).abs() < 1e-5);
+    assert!((trend_at(&f, 2.5) - 6.0).abs() < 1e-5);
+    // Past the rows' box the trend stops at its edge.
+    assert_eq!(trend_at(&f, -3.0), trend_at(&f, 0.0));
+    assert_eq!(trend_at(&f, 9.0), trend_at(&f, 5.0));
+    // The means alone: 6 everywhere.
+    assert_eq!(predict(&f, &[0.0]), vec![6.0]);
+    // y = 10 at x = 5 only: mean 10/6, slope 25 / (17.5 · 1.1) = 100/77;
+    // at x = 0 the line gives 10/6 - 2.5 · 100/77 < 0, below every target,
+    // so the prediction stops at the lowest, 0.
+    let f = one_leaf_with_trends(&x, &[0.0, 0.0, 0.0, 0.0, 0.0, 10.0]);
+    assert_eq!(trend_at(&f, 0.0), 0.0);
+    assert!((trend_at(&f, 4.0) - (10.0 / 6.0 + 1.5 * 100.0 / 77.0)).abs() < 1e-5);
+    // Fewer than 2(d + 1) = 4 rows: no slope, the mean.
+    let f = one_leaf_with_trends(&[0.0, 1.0, 2.0], &[0.0, 1.0, 2.0]);
+    assert!((trend_at(&f, 0.0) - 1.0).abs() < 1e-6);
+    // A constant input: no slope either.
+    let f = one_leaf_with_trends(&[1.0; 6], &x);
+    assert!((trend_at(&f, 1.0) - 2.5).abs() < 1e-6);
+}
+
+#[test]
+fn trends_leave_the_trees_and_their_means_as_they_were() {
+    let mut rng = Rng::new(3);
+    let x: Vec<f64> = (0..600).map(|_| rng.uniform()).collect();
+    let y: Vec<f64> = x.chunks_exact(2).flat_map(|r| [r[0] * r[1], r[0] - r[1]]).collect();
+    let plain = ForestParams::default().check().expect("valid");
+    let with = ForestParams {
+        leaf_trends: true,
+        ..ForestParams::default()
+    }
+    .check()
+    .expect("valid");
+    let (a, b) = (
+        plain.fit(Rows::new(&x, 2), Rows::new(&y, 2), 9),
+        with.fit(Rows::new(&x, 2), Rows::new(&y, 2), 9),
+    );
+    assert!(!a.has_trends() && b.has_trends());
+    assert_eq!(predict(&a, &x), predict(&b, &x));
+    // At a corner of the square the trends extrapolate the product's and
+    // the difference's slopes towards it; the means are a box's average.
+    let (mut mean, mut trend) = ([0.0; 2], [0.0; 2]);
+    a.predict_row(&[0.0, 0.0], &mut mean);
+    b.predict_row_trends(&[0.0, 0.0], &mut trend);
+    assert!(trend[0].abs() < mean[0].abs(), "{trend:?} {mean:?}");
+    // π and b never have them.
+    assert!(!with.for_policy().get().leaf_trends);
 }

@@ -29,6 +29,26 @@ pub struct Tree {
     /// Leaf outputs, stored in single precision: the Q-values and policies
     /// need no more, and the model file and the prediction loop halve.
     values: Vec<f32>,
+    /// The leaves' linear trends, when the tree was grown with them
+    /// ([`FitInput::trends`]; empty otherwise): per leaf, in leaf order, a
+    /// block of `3d + m(d + 2)` values (the centre of its rows, the low and
+    /// the high corner of their box, the slopes, output after output, then
+    /// each output's lowest and highest target among the rows).
+    /// Not in the tree's own encoding: a model file carries them apart
+    /// (format 5), so that every older file still reads.
+    #[serde(skip)]
+    trends: Vec<f32>,
+}
+
+/// The ridge penalty of a leaf's trend, as a share of each centred
+/// feature's own sum of squares: a slope is shrunk by 1 / (1 + 0.1) where
+/// the features are uncorrelated, so that a leaf of a few rows does not
+/// take its noise for a trend.
+pub const TREND_RIDGE: f64 = 0.1;
+
+/// The values of one leaf's trend block for `d` inputs and `m` outputs.
+pub(crate) fn trend_len(d: usize, m: usize) -> usize {
+    3 * d + m * (d + 2)
 }
 
 /// How a node picks its split.
@@ -51,6 +71,8 @@ pub(crate) struct FitInput<'a> {
     pub splitter: Splitter,
     /// Leaves per tree at most, 0 for no cap.
     pub max_leaves: usize,
+    /// Each leaf also keeps the linear trend of its rows ([`Tree::add_trend_into`]).
+    pub trends: bool,
     /// A tree whose rows (inputs and targets) take a number of bytes in
     /// this range, counted in double precision, grows on a copy of them
     /// kept in node order ([`Copied`]), its targets in single precision.
@@ -124,6 +146,8 @@ impl Tree {
         for node in self.nodes.iter_mut().filter(|n| n.feature == LEAF) {
             node.left = (node.left as usize / scored * m) as u32;
         }
+        // The trends were the old targets'.
+        self.trends.clear();
         self.values = sums
             .chunks_exact(m)
             .zip(&counts)
@@ -147,6 +171,45 @@ impl Tree {
     pub fn add_range_into(&self, x: &[f64], offset: usize, out: &mut [f64]) {
         let v = self.values_at(self.leaf_of(x) + offset, out.len());
         out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+    }
+
+    /// Adds this tree's outputs for row `x` to `out` (`n_outputs` of them,
+    /// for `d` inputs), each leaf's mean plus its trend at `x`: the row
+    /// clamped to the box of the leaf's rows and each output to the range
+    /// of their targets, so that no trend runs past the rows that fitted
+    /// it. Without trends, [`Tree::add_into`].
+    pub(crate) fn add_trend_into(&self, x: &[f64], d: usize, out: &mut [f64]) {
+        let m = out.len();
+        let leaf = self.leaf_of(x);
+        let v = self.values_at(leaf, m);
+        if self.trends.is_empty() {
+            out.iter_mut().zip(v).for_each(|(o, v)| *o += *v as f64);
+            return;
+        }
+        let block = &self.trends[leaf / m * trend_len(d, m)..][..trend_len(d, m)];
+        let (centre, rest) = block.split_at(d);
+        let (low, rest) = rest.split_at(d);
+        let (high, rest) = rest.split_at(d);
+        let (slopes, range) = rest.split_at(m * d);
+        for (j, (o, s)) in out.iter_mut().zip(slopes.chunks_exact(d)).enumerate() {
+            let mut value = f64::from(v[j]);
+            for f in 0..d {
+                let at = x[f].clamp(f64::from(low[f]), f64::from(high[f]));
+                value += f64::from(s[f]) * (at - f64::from(centre[f]));
+            }
+            *o += value.clamp(f64::from(range[j]), f64::from(range[m + j]));
+        }
+    }
+
+    /// The leaves' trends (empty without them), leaf after leaf.
+    pub(crate) fn trends(&self) -> &[f32] {
+        &self.trends
+    }
+
+    /// Sets the leaves' trends read from a model file; [`Tree::validate`]
+    /// checks them.
+    pub(crate) fn set_trends(&mut self, trends: Vec<f32>) {
+        self.trends = trends;
     }
 
     /// Adds the squares of this tree's odd outputs for row `x` to the odd
@@ -231,6 +294,26 @@ impl Tree {
         }
         if self.values.iter().any(|v| !v.is_finite()) {
             return Err("a leaf value is not finite".into());
+        }
+        let leaves = self.values.len() / n_outputs.max(1);
+        let want = leaves * trend_len(n_features, n_outputs);
+        if !self.trends.is_empty() && self.trends.len() != want {
+            return Err(format!(
+                "a tree's trends hold {} values, expected {want} ({leaves} leaves)",
+                self.trends.len()
+            ));
+        }
+        if self.trends.iter().any(|v| !v.is_finite()) {
+            return Err("a leaf trend is not finite".into());
+        }
+        // Every low corner at or below its high one: the clamps need it.
+        let (d, m) = (n_features, n_outputs);
+        for block in self.trends.chunks_exact(trend_len(d, m).max(1)) {
+            let ordered = |lo: &[f32], hi: &[f32]| lo.iter().zip(hi).all(|(l, h)| l <= h);
+            let targets = &block[3 * d + m * d..];
+            if !ordered(&block[d..2 * d], &block[2 * d..3 * d]) || !ordered(&targets[..m], &targets[m..]) {
+                return Err("a leaf trend's box or range is inverted".into());
+            }
         }
         Ok(())
     }
@@ -386,6 +469,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
                     right: 0,
                 }],
                 values: Vec::new(),
+                trends: Vec::new(),
             },
             scratch: Scratch {
                 candidates: Vec::new(),
@@ -450,12 +534,17 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
         (left, mid)
     }
 
-    /// Makes `node` a leaf holding the mean of its `rows` rows.
-    fn leaf(&mut self, node: usize, sum: &[f64], rows: usize) {
+    /// Makes `node` a leaf holding the mean of its rows `lo..hi` (and,
+    /// with trends, their trend).
+    fn leaf(&mut self, node: usize, sum: &[f64], lo: usize, hi: usize) {
         let offset = self.tree.values.len();
-        let inv = 1.0 / rows as f64;
+        let inv = 1.0 / (hi - lo) as f64;
         self.tree.values.extend(sum.iter().map(|v| (v * inv) as f32));
         self.tree.nodes[node].left = offset as u32;
+        if self.input.trends {
+            let block = trend(&self.rows, lo..hi, self.input.x.cols, sum.len(), TREND_RIDGE);
+            self.tree.trends.extend(block.iter().map(|&v| v as f32));
+        }
     }
 
     /// Splits every node that can, depth first, left before right.
@@ -476,7 +565,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
                     stack.push((left, lo, mid, depth + 1));
                     sums.extend_from_slice(&s.left);
                 }
-                None => self.leaf(node, &sum, hi - lo),
+                None => self.leaf(node, &sum, lo, hi),
             }
         }
     }
@@ -497,7 +586,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
             self.consider(left + 1, mid, o.hi, o.depth + 1, right_sum, rng, &mut open);
         }
         for ByGain(o) in open.into_sorted_vec() {
-            self.leaf(o.node, &o.sum, o.hi - o.lo);
+            self.leaf(o.node, &o.sum, o.lo, o.hi);
         }
     }
 
@@ -522,7 +611,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
                 sum,
                 split,
             })),
-            None => self.leaf(node, &sum, hi - lo),
+            None => self.leaf(node, &sum, lo, hi),
         }
     }
 }
@@ -689,4 +778,100 @@ fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, thres
         }
     }
     mid
+}
+
+/// The trend block of the rows `range` (`d` inputs, `m` outputs): their
+/// centre, the low and high corners of their box, and the slopes of each
+/// output's ridge regression on the centred inputs, the penalty `ridge`
+/// times each input's own sum of squares (output-major, `m x d`), and the
+/// lowest and highest target of each output. A leaf of fewer than
+/// `2(d + 1)` rows, or whose inputs are collinear, gets slopes 0: its mean.
+fn trend<L: Layout>(rows: &L, range: Range<usize>, d: usize, m: usize, ridge: f64) -> Vec<f64> {
+    let n = range.len() as f64;
+    let mut block = vec![0.0; trend_len(d, m)];
+    let (centre, rest) = block.split_at_mut(d);
+    let (low, rest) = rest.split_at_mut(d);
+    let (high, rest) = rest.split_at_mut(d);
+    let (slopes, targets) = rest.split_at_mut(m * d);
+    low.fill(f64::INFINITY);
+    high.fill(f64::NEG_INFINITY);
+    targets[..m].fill(f64::INFINITY);
+    targets[m..].fill(f64::NEG_INFINITY);
+    let (mut mean, mut y) = (vec![0.0; m], vec![0.0; m]);
+    for i in range.clone() {
+        for (f, &v) in rows.x(i).iter().enumerate() {
+            centre[f] += v;
+            low[f] = low[f].min(v);
+            high[f] = high[f].max(v);
+        }
+        y.fill(0.0);
+        rows.add_y(i, &mut y);
+        for (j, &v) in y.iter().enumerate() {
+            mean[j] += v;
+            targets[j] = targets[j].min(v);
+            targets[m + j] = targets[m + j].max(v);
+        }
+    }
+    centre.iter_mut().for_each(|c| *c /= n);
+    mean.iter_mut().for_each(|v| *v /= n);
+    if range.len() < 2 * (d + 1) {
+        return block;
+    }
+    // The normal equations (X'X + ridge·diag(X'X)) B = X'Y on centred rows.
+    let (mut gram, mut cross) = (vec![0.0; d * d], vec![0.0; d * m]);
+    for i in range {
+        let x = rows.x(i);
+        y.fill(0.0);
+        rows.add_y(i, &mut y);
+        for a in 0..d {
+            let xa = x[a] - centre[a];
+            for b in 0..d {
+                gram[a * d + b] += xa * (x[b] - centre[b]);
+            }
+            for j in 0..m {
+                cross[a * m + j] += xa * (y[j] - mean[j]);
+            }
+        }
+    }
+    for a in 0..d {
+        gram[a * d + a] *= 1.0 + ridge;
+    }
+    if let Some(b) = solve(&mut gram, &mut cross, d, m) {
+        for a in 0..d {
+            for j in 0..m {
+                slopes[j * d + a] = b[a * m + j];
+            }
+        }
+    }
+    block
+}
+
+/// Solves `g b = r` (`g` `d x d`, `r` `d x m`, row-major) by Gauss-Jordan
+/// elimination with partial pivoting, overwriting both; `None` when a
+/// pivot is below 1e-12 times the largest diagonal (collinear inputs, or
+/// an input constant over the rows).
+fn solve(g: &mut [f64], r: &mut [f64], d: usize, m: usize) -> Option<Vec<f64>> {
+    let scale = (0..d).map(|a| g[a * d + a].abs()).fold(0.0, f64::max);
+    for col in 0..d {
+        let p = (col..d).max_by(|&a, &b| g[a * d + col].abs().total_cmp(&g[b * d + col].abs()))?;
+        if g[p * d + col].abs() <= 1e-12 * scale {
+            return None;
+        }
+        for k in 0..d {
+            g.swap(col * d + k, p * d + k);
+        }
+        for k in 0..m {
+            r.swap(col * m + k, p * m + k);
+        }
+        for row in (0..d).filter(|&row| row != col) {
+            let f = g[row * d + col] / g[col * d + col];
+            for k in 0..d {
+                g[row * d + k] -= f * g[col * d + k];
+            }
+            for k in 0..m {
+                r[row * m + k] -= f * r[col * m + k];
+            }
+        }
+    }
+    Some((0..d * m).map(|i| r[i] / g[(i / m) * d + i / m]).collect())
 }
