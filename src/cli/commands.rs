@@ -51,19 +51,8 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     let (mut p, config_keys) = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-            // The keys it sets, the regressor's as `regressor.KEY`.
             let keys: Vec<String> = serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&text)
-                .map(|m| {
-                    let nested = m
-                        .get("regressor")
-                        .and_then(|r| r.as_object())
-                        .into_iter()
-                        .flat_map(|r| r.keys());
-                    m.keys()
-                        .cloned()
-                        .chain(nested.map(|k| format!("regressor.{k}")))
-                        .collect()
-                })
+                .map(|m| m.keys().cloned().collect())
                 .unwrap_or_default();
             let p = serde_json::from_str::<TrainParams>(&text).with_context(|| format!("{}", path.display()))?;
             (p, keys)

@@ -350,6 +350,13 @@ impl Model {
                 params.lambdas
             ));
         }
+        if trends_of(p).is_some() != params.regressor.leaf_trends {
+            return Err(format!(
+                "leaf trends {} in the policy, leaf_trends {} in the training settings",
+                if trends_of(p).is_some() { "present" } else { "absent" },
+                params.regressor.leaf_trends
+            ));
+        }
         let floors = p.variants().iter().skip(1).map(|v| v.floor).collect::<Vec<_>>();
         if floors != params.floors {
             return Err(format!(

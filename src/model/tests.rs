@@ -463,6 +463,12 @@ fn leaf_trends_make_a_format_5_file_and_come_back_whole() {
             "{want}: {e}"
         );
     }
+    // The settings must say the leaves keep trends.
+    let mut unsaid = m.info.clone();
+    unsaid.params.regressor.leaf_trends = false;
+    let unsaid = serde_json::to_vec(&unsaid).expect("encodes");
+    let e = Model::from_bytes(&craft(5, &unsaid, &encoded(&trends)), "m").expect_err("refused");
+    assert!(e.to_string().contains("leaf trends present"), "{e}");
     // Format 5's bytes read as format 4: the trends are left over.
     let e = Model::from_bytes(&craft(4, &info, &encoded(&trends)), "m").expect_err("refused");
     assert!(e.to_string().contains("bytes after the policy"), "{e}");

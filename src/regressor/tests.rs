@@ -467,6 +467,20 @@ fn a_leaf_trend_is_the_ridge_slope_of_its_rows_clamped_to_their_box_and_range() 
     // A constant input: no slope either.
     let f = one_leaf_with_trends(&[1.0; 6], &x);
     assert!((trend_at(&f, 1.0) - 2.5).abs() < 1e-6);
+    // Beside a constant input (a budget input that is always 0), the
+    // other's slope is fitted as alone: 20/11 again.
+    let x2: Vec<f64> = x.iter().flat_map(|&v| [v, 0.0]).collect();
+    let p = ForestParams {
+        leaf_trends: true,
+        ..*tree_params(6).get()
+    };
+    let f = p
+        .check()
+        .expect("valid")
+        .fit(Rows::new(&x2, 2), Rows::new(&x.map(|v| 2.0 * v + 1.0), 1), 0);
+    let mut out = [0.0];
+    f.predict_row_trends(&[0.0, 0.0], &mut out);
+    assert!((out[0] - (6.0 - 2.5 * slope)).abs() < 1e-5, "{out:?}");
 }
 
 #[test]

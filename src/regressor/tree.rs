@@ -297,6 +297,15 @@ impl Tree {
         }
         let leaves = self.values.len() / n_outputs.max(1);
         let want = leaves * trend_len(n_features, n_outputs);
+        // A leaf's trend block is found from its offset: whole leaves only.
+        let aligned = self.values.len().is_multiple_of(n_outputs.max(1))
+            && self
+                .nodes
+                .iter()
+                .all(|n| n.feature != LEAF || (n.left as usize).is_multiple_of(n_outputs.max(1)));
+        if !self.trends.is_empty() && !aligned {
+            return Err("a tree with trends has leaf values out of step with its outputs".into());
+        }
         if !self.trends.is_empty() && self.trends.len() != want {
             return Err(format!(
                 "a tree's trends hold {} values, expected {want} ({leaves} leaves)",
@@ -785,7 +794,9 @@ fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, thres
 /// output's ridge regression on the centred inputs, the penalty `ridge`
 /// times each input's own sum of squares (output-major, `m x d`), and the
 /// lowest and highest target of each output. A leaf of fewer than
-/// `2(d + 1)` rows, or whose inputs are collinear, gets slopes 0: its mean.
+/// `2(d + 1)` rows gets slopes 0 (its mean), and so does an input constant
+/// over the leaf's rows (a Lagrangian model's budget input in the feature
+/// mode, always 0), the others' slopes fitted without it.
 fn trend<L: Layout>(rows: &L, range: Range<usize>, d: usize, m: usize, ridge: f64) -> Vec<f64> {
     let n = range.len() as f64;
     let mut block = vec![0.0; trend_len(d, m)];
@@ -833,8 +844,18 @@ fn trend<L: Layout>(rows: &L, range: Range<usize>, d: usize, m: usize, ridge: f6
             }
         }
     }
+    // The ridge makes the system definite wherever every input varies; an
+    // input that does not gets the equation `slope = 0`.
+    let scale = (0..d).map(|a| gram[a * d + a]).fold(0.0, f64::max);
     for a in 0..d {
-        gram[a * d + a] *= 1.0 + ridge;
+        if gram[a * d + a] <= 1e-12 * scale {
+            gram[a * d..(a + 1) * d].fill(0.0);
+            (0..d).for_each(|b| gram[b * d + a] = 0.0);
+            gram[a * d + a] = 1.0;
+            cross[a * m..(a + 1) * m].fill(0.0);
+        } else {
+            gram[a * d + a] *= 1.0 + ridge;
+        }
     }
     if let Some(b) = solve(&mut gram, &mut cross, d, m) {
         for a in 0..d {
@@ -848,8 +869,8 @@ fn trend<L: Layout>(rows: &L, range: Range<usize>, d: usize, m: usize, ridge: f6
 
 /// Solves `g b = r` (`g` `d x d`, `r` `d x m`, row-major) by Gauss-Jordan
 /// elimination with partial pivoting, overwriting both; `None` when a
-/// pivot is below 1e-12 times the largest diagonal (collinear inputs, or
-/// an input constant over the rows).
+/// pivot is below 1e-12 times the largest diagonal (every input constant
+/// over the rows: [`trend`] gives the others a definite system).
 fn solve(g: &mut [f64], r: &mut [f64], d: usize, m: usize) -> Option<Vec<f64>> {
     let scale = (0..d).map(|a| g[a * d + a].abs()).fold(0.0, f64::max);
     for col in 0..d {
