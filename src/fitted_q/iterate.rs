@@ -94,15 +94,15 @@ pub(crate) fn iterate(
             };
             let [a, b] = [0, 1].map(|f| old.as_ref().map(|qs| &qs[f]));
             Current::Folds(Box::new([
-                fit_q(&folds[0], &targets, d, grid, params, iteration, a),
-                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b),
+                fit_q(&folds[0], &targets, d, grid, params, iteration, a, false),
+                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b, false),
             ]))
         } else {
             let old = match &previous {
                 Current::One(q) if frozen => Some(q),
                 _ => None,
             };
-            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old))
+            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old, last))
         };
         let r = IterationReport {
             iteration,
@@ -310,7 +310,9 @@ impl Chunk {
 
 /// Fits one (Q_r, Q_c) budget model per action on its rows' targets; with
 /// `frozen` (the same rows' Q-functions of the previous iteration), refits
-/// their trees' leaves instead of growing new trees.
+/// their trees' leaves instead of growing new trees. Only the `served`
+/// fit, the last, keeps its leaves' trends (the others' are never read).
+#[allow(clippy::too_many_arguments)]
 fn fit_q(
     by: &ByAction,
     targets: &[f64],
@@ -319,8 +321,13 @@ fn fit_q(
     params: &ValidTrainParams,
     iteration: usize,
     frozen: Option<&QFunctions>,
+    served: bool,
 ) -> QFunctions {
     let p = params.get();
+    let forest = match served {
+        true => *params.forest(),
+        false => params.forest().without_trends(),
+    };
     let k2 = grid.len() * 2;
     let y = |a: usize| -> Vec<f64> {
         by.rows[a]
@@ -334,15 +341,7 @@ fn fit_q(
     let models = (0..by.rows.len())
         .map(|a| {
             let seed = fit_seed(p.seed, iteration, a);
-            BudgetModel::fit(
-                p.budget_mode,
-                params.forest(),
-                by.state_rows(a, d),
-                &y(a),
-                grid,
-                2,
-                seed,
-            )
+            BudgetModel::fit(p.budget_mode, &forest, by.state_rows(a, d), &y(a), grid, 2, seed)
         })
         .collect();
     QFunctions::new(models).with_cost_kappa(p.cost_kappa)

@@ -140,11 +140,18 @@ impl ValidForestParams {
         &self.0
     }
 
-    /// The settings of the π and b forests: these, with their own cap.
+    /// The settings of the π and b forests: these, with their own cap and
+    /// no leaf trends.
     pub fn for_policy(&self) -> ValidForestParams {
-        let mut p = self.0;
+        let mut p = self.without_trends().0;
         p.max_leaves = p.policy_max_leaves.unwrap_or(p.max_leaves);
         p.policy_max_leaves = None;
+        ValidForestParams(p)
+    }
+
+    /// These settings with mean leaves only: the same trees.
+    pub fn without_trends(&self) -> ValidForestParams {
+        let mut p = self.0;
         p.leaf_trends = false;
         ValidForestParams(p)
     }
