@@ -239,10 +239,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub cross_fit: Option<bool>,
     /// Lagrangian model: the Q-functions' leaves also keep their rows'
-    /// linear trend, which the first step reads for each price's estimates
-    /// (a leaf's mean is the value at its rows' centre, not at the edge of
-    /// the states where episodes often start): more reward for small
-    /// batches, optimistic on large ones (docs/quality.md). Config key
+    /// linear trend, read for the values of states (the first step's
+    /// estimates, the Bellman targets' next states; greedy choices read
+    /// the means): a leaf's mean is the value at its rows' centre, not at
+    /// the edge of the states where episodes often start (docs/quality.md). Config key
     /// `regressor.leaf_trends`. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,

@@ -95,9 +95,9 @@ pub struct ExperimentArgs {
     /// lagrange (trained as one Lagrangian model), false for BFTQ]
     #[arg(long)]
     pub cross_fit: Option<bool>,
-    /// Suite: leaf trends for `lagrange` and `ftq`, as `bftq train
-    /// --leaf-trends` (`ftq` plays its prices by their means: the same
-    /// results; the BFTQ methods never have them). [default: false]
+    /// Suite: leaf trends for `lagrange` and `ftq` (trained as one
+    /// Lagrangian model), as `bftq train --leaf-trends`; the BFTQ methods
+    /// never have them. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,
     /// World JSON for fig6; default: the built-in 5x5 world.

@@ -9,7 +9,9 @@ use crate::policy::{BudgetModel, QFunctions, QScratch};
 
 /// Adds the discounted next-state values to the targets of the live rows:
 /// `(live rows, Q choosing at their next states, Q valuing there, targets
-/// n x k x 2)`. Both Q blocks are `n_live x n_actions x k x 2`.
+/// n x k x 2)`. Both Q blocks are `n_live x n_actions x k x 2`. The
+/// choosing Q is the leaves' means; the valuing one is the other fold's
+/// when cross-fitting, and the leaves' trends where they have them.
 pub(crate) type Bootstrap<'a> = dyn Fn(&[usize], &[f64], &[f64], &mut [f64]) + 'a;
 
 /// The current Q-functions: one set, or one per fold when cross-fitting.
@@ -94,15 +96,15 @@ pub(crate) fn iterate(
             };
             let [a, b] = [0, 1].map(|f| old.as_ref().map(|qs| &qs[f]));
             Current::Folds(Box::new([
-                fit_q(&folds[0], &targets, d, grid, params, iteration, a, false),
-                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b, false),
+                fit_q(&folds[0], &targets, d, grid, params, iteration, a),
+                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b),
             ]))
         } else {
             let old = match &previous {
                 Current::One(q) if frozen => Some(q),
                 _ => None,
             };
-            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old, last))
+            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old))
         };
         let r = IterationReport {
             iteration,
@@ -178,6 +180,8 @@ struct Chunk {
     q_next: Vec<f64>,
     q_other: Vec<f64>,
     folds: [Vec<f64>; 2],
+    /// The next states of the rows a fold values (with leaf trends).
+    valued: Vec<f64>,
     q_here: Vec<f64>,
     old: Vec<f64>,
     states: Vec<f64>,
@@ -225,6 +229,11 @@ impl Chunk {
                     &mut self.scratch,
                 );
                 self.predict_here(q, batch, n_actions, grid, rows.clone(), measured);
+                if q.has_trends() {
+                    // Greedy choices by the leaves' means, values from
+                    // their trends.
+                    q.predict_trends_rows(&self.live_next, batch.state_dim, grid, &mut self.q_other);
+                }
             }
             Current::Folds(qs) => {
                 // Row i of `q_next` chooses with its own fold's Q, `q_other`
@@ -243,6 +252,21 @@ impl Chunk {
                     self.q_next[r.clone()].copy_from_slice(&self.folds[fold(i)][r.clone()]);
                     self.q_other[r.clone()].copy_from_slice(&self.folds[1 - fold(i)][r]);
                 }
+                for (f, q) in qs.iter().enumerate().filter(|(_, q)| q.has_trends()) {
+                    // Fold f values the other fold's rows from its trends.
+                    let mine = || self.live.iter().enumerate().filter(|&(_, &i)| fold(i) != f);
+                    self.valued.clear();
+                    for (j, _) in mine() {
+                        let d = batch.state_dim;
+                        self.valued.extend_from_slice(&self.live_next[j * d..(j + 1) * d]);
+                    }
+                    let mut out = std::mem::take(&mut self.folds[f]);
+                    q.predict_trends_rows(&self.valued, batch.state_dim, grid, &mut out);
+                    for ((j, _), v) in mine().zip(out.chunks_exact(block)) {
+                        self.q_other[j * block..(j + 1) * block].copy_from_slice(v);
+                    }
+                    self.folds[f] = out;
+                }
             }
         }
         sums.prediction_s += t.elapsed().as_secs_f64();
@@ -256,10 +280,10 @@ impl Chunk {
                     .zip(immediate(batch, i, grid.len()))
                     .for_each(|(t, v)| *t = v);
             }
-            let value = if matches!(q, Current::Folds(_)) {
-                &self.q_other
-            } else {
-                &self.q_next
+            let value = match q {
+                Current::Folds(_) => &self.q_other,
+                Current::One(q) if q.has_trends() => &self.q_other,
+                _ => &self.q_next,
             };
             bootstrap(&self.live, &self.q_next, value, targets);
             sums.solve_s += t.elapsed().as_secs_f64();
@@ -310,9 +334,7 @@ impl Chunk {
 
 /// Fits one (Q_r, Q_c) budget model per action on its rows' targets; with
 /// `frozen` (the same rows' Q-functions of the previous iteration), refits
-/// their trees' leaves instead of growing new trees. Only the `served`
-/// fit, the last, keeps its leaves' trends (the others' are never read).
-#[allow(clippy::too_many_arguments)]
+/// their trees' leaves instead of growing new trees.
 fn fit_q(
     by: &ByAction,
     targets: &[f64],
@@ -321,13 +343,9 @@ fn fit_q(
     params: &ValidTrainParams,
     iteration: usize,
     frozen: Option<&QFunctions>,
-    served: bool,
 ) -> QFunctions {
     let p = params.get();
-    let forest = match served {
-        true => *params.forest(),
-        false => params.forest().without_trends(),
-    };
+    let forest = *params.forest();
     let k2 = grid.len() * 2;
     let y = |a: usize| -> Vec<f64> {
         by.rows[a]

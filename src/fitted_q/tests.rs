@@ -494,3 +494,49 @@ fn frozen_trees_keep_the_splits_of_their_last_growth_and_take_new_leaves() {
         .collect();
     assert!(change.windows(2).all(|w| w[1] <= w[0] * 1.01), "{change:?}");
 }
+
+#[test]
+fn leaf_trends_value_the_next_states_of_the_bellman_targets() {
+    // One action, states x = 0..5 with r = 2x + 1 and no cost, each moving
+    // to x = 5; one tree whose leaf holds all six rows (min leaf 4: no
+    // split), γ = 0.5, two iterations. Iteration 1 fits Q1 = r: mean 6,
+    // ridge slope 35 / (17.5 · 1.1) = 20/11 about the centre 2.5, so its
+    // trend at x = 5 is 6 + 50/11 (inside the targets' range 1..11).
+    // Iteration 2's targets are r + 0.5 · Q1(5): with the trend's value the
+    // leaf's mean is 6 + 3 + 25/11 = 124/11; with the mean's, 6 + 3 = 9.
+    let mut batch = Batch::new(1, 1);
+    for i in 0..6 {
+        let x = [i as f64];
+        batch.push(Transition {
+            state: &x,
+            action: 0,
+            reward: 2.0 * i as f64 + 1.0,
+            cost: 0.0,
+            next_state: &[5.0],
+            done: false,
+        });
+    }
+    let q_at = |trends: bool, cross_fit: bool| {
+        let mut p = exact_params(1.0, BudgetMode::Axis);
+        p.algo = crate::params::Algorithm::Lagrange;
+        p.lambdas = vec![0.0];
+        p.gamma = 0.5;
+        p.gamma_c = 0.5;
+        p.iterations = 2;
+        p.tolerance = 0.0;
+        p.cross_fit = cross_fit;
+        p.regressor.min_leaf = 4;
+        p.regressor.leaf_trends = trends;
+        let policy = policy_of(&batch, p);
+        let mut q = Vec::new();
+        policy.prices()[0]
+            .q
+            .predict(&[0.0], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
+        q
+    };
+    let trended = q_at(true, false);
+    assert!((trended[0] - 124.0 / 11.0).abs() < 1e-5, "{trended:?}");
+    assert_eq!(trended[1], 0.0);
+    let means = q_at(false, false);
+    assert!((means[0] - 9.0).abs() < 1e-5, "{means:?}");
+}

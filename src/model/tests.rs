@@ -494,40 +494,26 @@ fn a_lagrangian_first_step_reads_its_prices_at_their_trends() {
     // The built-in world's start is the corner (0, 0) of its states.
     let world = crate::env::World::paper_5x5();
     let batch = crate::env::generate(&world, 3000, 4);
-    let train = |trends: bool| {
-        let mut p = TrainParams {
-            algo: crate::params::Algorithm::Lagrange,
-            lambdas: vec![0.0],
-            ..TrainParams::default()
-        };
-        p.regressor.leaf_trends = trends;
-        policy_of(&batch, p)
+    let mut p = TrainParams {
+        algo: crate::params::Algorithm::Lagrange,
+        lambdas: vec![0.0],
+        ..TrainParams::default()
     };
-    let (plain, trended) = (train(false), train(true));
+    p.regressor.leaf_trends = true;
+    let trended = policy_of(&batch, p);
     let (mut means, mut trends) = (Vec::new(), Vec::new());
     let q = &trended.prices()[0].q;
     let grid = [0.0];
-    plain.prices()[0]
-        .q
-        .predict(&world.start, 2, &grid, &mut means, &mut Default::default());
+    q.predict(&world.start, 2, &grid, &mut means, &mut Default::default());
     q.predict_trends(&world.start, &grid, &mut trends);
-    // The same trees and means: the trends are read beside them.
-    let mut same = Vec::new();
-    q.predict(&world.start, 2, &grid, &mut same, &mut Default::default());
-    assert_eq!(same, means);
     let mut rng = crate::rng::Rng::new(1);
-    let (a, b) = (
-        plain
-            .act(&world.start, 1.0, crate::policy::Mode::Fitted, &mut rng)
-            .expect("acts"),
-        trended
-            .act(&world.start, 1.0, crate::policy::Mode::Fitted, &mut rng)
-            .expect("acts"),
-    );
-    // One price: the first step plays its greedy action, by the means.
-    assert_eq!(a.action, b.action);
-    let i = 2 * a.action;
-    assert_eq!((a.expected_reward, a.expected_cost), (means[i], means[i + 1]));
+    let b = trended
+        .act(&world.start, 1.0, crate::policy::Mode::Fitted, &mut rng)
+        .expect("acts");
+    // One price: the first step plays its greedy action by the means and
+    // reads its estimates from the trends.
+    assert_eq!(b.action, crate::policy::greedy(&means, 0.0));
+    let i = 2 * b.action;
     assert_eq!((b.expected_reward, b.expected_cost), (trends[i], trends[i + 1]));
     assert_ne!(trends[i + 1], means[i + 1]);
     // A later step reads the means.

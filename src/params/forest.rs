@@ -70,10 +70,11 @@ pub struct ForestParams {
     pub split_budgets: usize,
     /// Each leaf of the Q-functions also keeps the linear trend of its rows
     /// (a ridge regression on their centred inputs, clamped to their box),
-    /// which a Lagrangian model's first step reads for its prices'
-    /// estimates: a leaf's mean is the value of its rows' centre, not of
-    /// the edge of the state space where an episode starts
-    /// (docs/quality.md). Never for π and b. Left out of a model's record
+    /// which a Lagrangian model reads wherever it values a state: its
+    /// first step's estimates and the next-state values of its Bellman
+    /// targets (its greedy choices read the means). A leaf's mean is the
+    /// value of its rows' centre, not of the edge of the state space where
+    /// an episode starts (docs/quality.md). Never for π and b. Left out of a model's record
     /// when false, which a record without it means.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub leaf_trends: bool,

@@ -143,6 +143,19 @@ impl QFunctions {
         }
     }
 
+    /// [`QFunctions::predict_trends`] for each row of `states` into `out`,
+    /// laid out as [`QFunctions::predict`] lays them out (`n * n_actions *
+    /// k * 2`).
+    pub fn predict_trends_rows(&self, states: &[f64], state_dim: usize, grid: &[f64], out: &mut Vec<f64>) {
+        let block = self.block_len(grid.len());
+        out.resize(states.len() / state_dim * block, 0.0);
+        let mut one = Vec::with_capacity(block);
+        for (state, dst) in states.chunks_exact(state_dim).zip(out.chunks_exact_mut(block)) {
+            self.predict_trends(state, grid, &mut one);
+            dst.copy_from_slice(&one);
+        }
+    }
+
     /// Sets the leaves' trends read from a model file: per action, per
     /// tree.
     pub(crate) fn set_trends(&mut self, trends: Vec<Vec<Vec<f32>>>) -> Result<(), String> {
