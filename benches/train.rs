@@ -10,7 +10,9 @@
 //! train, save), then a fresh process that loads the file and decides once,
 //! as a replica does: train time, peak memory, file size, load time and the
 //! serving process's memory. `BFTQ_BENCH_DISTRACTORS=K` gives those
-//! batches' world K distractor features (states `2 + K` wide).
+//! batches' world K distractor features (states `2 + K` wide);
+//! `BFTQ_BENCH_GROWTH_ROWS_PER_LEAF=N` trains them as `bftq train
+//! --growth-rows-per-leaf N`.
 //!
 //! Each run is a child process of its own so that its peak resident memory
 //! (VmHWM) is its own. Figures are medians of `BFTQ_BENCH_RUNS` runs
@@ -172,7 +174,11 @@ fn compare_with_smartcore(runs: usize) {
 fn train_child(data: &str, out: &str) {
     let batch = bftq::dataset::read_csv(std::path::Path::new(data), None).unwrap();
     let t = Instant::now();
-    let model = Model::train(&batch, TrainParams::default(), &mut ()).unwrap();
+    let mut params = TrainParams::default();
+    if let Ok(v) = std::env::var("BFTQ_BENCH_GROWTH_ROWS_PER_LEAF") {
+        params.regressor.growth_rows_per_leaf = v.trim().parse().unwrap();
+    }
+    let model = Model::train(&batch, params, &mut ()).unwrap();
     let total = t.elapsed().as_secs_f64();
     model.save(std::path::Path::new(out)).unwrap();
     let (r, p, s) = model.info.report.split();

@@ -285,6 +285,14 @@ pub struct TrainArgs {
     /// every budget's value. 0 for every budget. [default: 0]
     #[arg(long)]
     pub split_budgets: Option<usize>,
+    /// Rows a tree of a capped forest grows on at most, per leaf of its
+    /// cap (--max-leaves, --policy-max-leaves), drawn per tree; its leaves
+    /// then hold the means of every row. For large batches: 64 grows a
+    /// million transitions' Q trees on 65,536 rows an action. Config key
+    /// `regressor.growth_rows_per_leaf`; 0 for every row, else at least
+    /// 2 x --min-leaf. [default: 0]
+    #[arg(long)]
+    pub growth_rows_per_leaf: Option<usize>,
     /// Seed of the randomised trees. [default: 0]
     #[arg(long)]
     pub seed: Option<u64>,

@@ -112,6 +112,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     if let Some(v) = a.split_budgets {
         p.regressor.split_budgets = v;
     }
+    if let Some(v) = a.growth_rows_per_leaf {
+        p.regressor.growth_rows_per_leaf = v;
+    }
     if let Some(v) = a.leaf_trends {
         p.regressor.leaf_trends = v;
     }

@@ -71,6 +71,10 @@ pub struct ExperimentArgs {
     /// --split-budgets`. [default: 0, every budget]
     #[arg(long)]
     pub split_budgets: Option<usize>,
+    /// Rows a tree grows on at most per leaf of its cap, as `bftq train
+    /// --growth-rows-per-leaf`. [default: 0, every row]
+    #[arg(long)]
+    pub growth_rows_per_leaf: Option<usize>,
     /// Iterations that grow new trees, as `bftq train --freeze-after`.
     /// [default: 0, every iteration]
     #[arg(long)]
@@ -143,6 +147,9 @@ fn config(a: &ExperimentArgs) -> ExperimentConfig {
     if let Some(v) = a.split_budgets {
         cfg.train.regressor.split_budgets = v;
     }
+    if let Some(v) = a.growth_rows_per_leaf {
+        cfg.train.regressor.growth_rows_per_leaf = v;
+    }
     if let Some(v) = a.freeze_after {
         cfg.train.freeze_after = v;
     }
@@ -214,6 +221,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.split_budgets {
         cfg.train.regressor.split_budgets = v;
+    }
+    if let Some(v) = a.growth_rows_per_leaf {
+        cfg.train.regressor.growth_rows_per_leaf = v;
     }
     if let Some(v) = a.freeze_after {
         cfg.train.freeze_after = v;

@@ -100,16 +100,26 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     let targets = n * 2.0 * k * f64s;
     // Per tree growing: its row indices, or the copy of its rows when their
     // size is in the copied range (`COPY_MIN_BYTES..=COPY_BYTES`).
-    // A tree grown best first also holds its open nodes' two sums each.
+    // A tree grown best first also holds its open nodes' two sums each;
+    // one grown on a sample of its rows (`growth_rows_per_leaf`) holds the
+    // sample, drawn from every row's index.
     let growing = |rows: f64, outputs: f64, cap: f64| {
-        let copy = rows * (inputs + outputs) * f64s;
-        let copied = (COPY_MIN_BYTES as f64..=COPY_BYTES as f64).contains(&copy);
-        // The copy holds the targets in single precision.
-        let rows_held = if copied {
-            rows * (inputs * f64s + outputs * 4.0)
-        } else {
-            rows * 4.0
+        let per_leaf = p.regressor.growth_rows_per_leaf as f64;
+        let sampled = per_leaf > 0.0 && per_leaf * cap < rows && !p.regressor.leaf_trends;
+        let (rows, drawing) = match sampled {
+            true => (per_leaf * cap, rows * 4.0),
+            false => (rows, 0.0),
         };
+        let copy = rows * (inputs + outputs) * f64s;
+        let copied =
+            (COPY_MIN_BYTES as f64..=COPY_BYTES as f64).contains(&copy) || (sampled && copy <= COPY_BYTES as f64);
+        // The copy holds the targets in single precision.
+        let rows_held = drawing
+            + if copied {
+                rows * (inputs * f64s + outputs * 4.0)
+            } else {
+                rows * 4.0
+            };
         let open = if rows / p.regressor.min_leaf.max(1) as f64 > cap {
             cap * 2.0 * outputs * f64s
         } else {

@@ -29,6 +29,7 @@ pub(crate) fn exact_params(budget_max: f64, mode: BudgetMode) -> TrainParams {
             policy_max_leaves: None,
             split_budgets: 0,
             leaf_trends: false,
+            growth_rows_per_leaf: 0,
         },
         ..TrainParams::default()
     }
@@ -331,6 +332,7 @@ fn predict_pair_reads_two_grid_budgets_of_the_full_prediction() {
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid");

@@ -78,6 +78,16 @@ pub struct ForestParams {
     /// when false, which a record without it means.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub leaf_trends: bool,
+    /// A tree of a capped forest grows on at most this many rows per leaf
+    /// of its cap, drawn per tree without replacement (0: on every row);
+    /// its leaves then hold the means of every row that reaches them: a
+    /// large batch's trees grow in a fraction of the time, their splits
+    /// placed from the sample (docs/performance.md). Forests on fewer rows
+    /// than this times their cap, and those with leaf trends, grow on
+    /// every row. Left out of a model's record when 0, which a record
+    /// without it means.
+    #[serde(skip_serializing_if = "is_uncapped")]
+    pub growth_rows_per_leaf: usize,
 }
 
 fn is_uncapped(v: &usize) -> bool {
@@ -96,6 +106,7 @@ impl Default for ForestParams {
             policy_max_leaves: Some(DEFAULT_POLICY_MAX_LEAVES),
             split_budgets: 0,
             leaf_trends: false,
+            growth_rows_per_leaf: 0,
         }
     }
 }
@@ -125,6 +136,13 @@ impl ForestParams {
                 "split_budgets",
                 "0 (every budget) or an integer in 2..=1001",
                 self.split_budgets,
+            ));
+        }
+        if self.growth_rows_per_leaf != 0 && self.growth_rows_per_leaf < self.min_leaf.saturating_mul(2) {
+            return Err(ParamsError::new(
+                "growth_rows_per_leaf",
+                "0 (every row) or an integer >= 2 x min_leaf",
+                self.growth_rows_per_leaf,
             ));
         }
         let mut p = self;

@@ -70,9 +70,21 @@ impl ValidForestParams {
                 },
             },
         };
+        let growth_rows = growth_rows(p, x.len());
         let trees = (0..p.trees as u64)
             .into_par_iter()
-            .map(|t| Tree::fit(&input, &mut Rng::stream(seed, t)))
+            .map(|t| {
+                let mut rng = Rng::stream(seed, t);
+                match growth_rows {
+                    None => Tree::fit(&input, &mut rng),
+                    Some(k) => {
+                        let rows = sample(x.len(), k, &mut rng);
+                        let mut tree = Tree::fit_on(&input, rows, &mut rng);
+                        tree.refit_leaves(x, y, y.cols);
+                        tree
+                    }
+                }
+            })
             .collect();
         Forest {
             n_features: x.cols,
@@ -120,6 +132,29 @@ impl Forest {
             trees,
         }
     }
+}
+
+/// The rows each tree of a forest on `n` rows grows on, when fewer than
+/// `n` ([`ForestParams::growth_rows_per_leaf`] times the cap on leaves);
+/// `None`: every row. Never with leaf trends, which are their rows'.
+///
+/// [`ForestParams::growth_rows_per_leaf`]: crate::params::ForestParams::growth_rows_per_leaf
+pub(crate) fn growth_rows(p: &crate::params::ForestParams, n: usize) -> Option<usize> {
+    let k = p.growth_rows_per_leaf.saturating_mul(p.max_leaves);
+    (k > 0 && k < n && !p.leaf_trends).then_some(k)
+}
+
+/// `k` distinct rows of `0..n`, drawn uniformly (a partial Fisher-Yates
+/// shuffle), in increasing order so that a tree reads them in the batch's.
+fn sample(n: usize, k: usize, rng: &mut Rng) -> Vec<u32> {
+    let mut all: Vec<u32> = (0..n as u32).collect();
+    for i in 0..k {
+        let j = i + rng.below(n - i);
+        all.swap(i, j);
+    }
+    let mut rows = all[..k].to_vec();
+    rows.sort_unstable();
+    rows
 }
 
 /// Each output weighs 1 / its variance in the split score, so that outputs

@@ -12,6 +12,7 @@ fn tree_params(min_leaf: usize) -> ValidForestParams {
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid")
@@ -78,6 +79,7 @@ fn extra(trees: usize) -> ValidForestParams {
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid")
@@ -172,6 +174,7 @@ fn one_row_alone_predicts_what_it_does_in_a_batch() {
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid");
@@ -204,6 +207,7 @@ fn the_cost_bound_is_the_mean_plus_kappa_times_the_trees_spread() {
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid")
@@ -259,6 +263,7 @@ fn capped(kind: RegressorKind, trees: usize, min_leaf: usize, max_leaves: usize)
         policy_max_leaves: None,
         split_budgets: 0,
         leaf_trends: false,
+        growth_rows_per_leaf: 0,
     }
     .check()
     .expect("valid")
@@ -509,4 +514,60 @@ fn trends_leave_the_trees_and_their_means_as_they_were() {
     assert!(trend[0].abs() < mean[0].abs(), "{trend:?} {mean:?}");
     // π and b never have them.
     assert!(!with.for_policy().get().leaf_trends);
+}
+
+#[test]
+fn trees_grown_on_a_sample_hold_every_rows_means() {
+    // 2,000 rows, a cap of 8 leaves and 25 rows a leaf: each tree grows on
+    // 200 rows drawn for it, and its leaves are the means of all 2,000.
+    let mut rng = Rng::new(21);
+    let (n, d, m) = (2000, 2, 3);
+    let x: Vec<f64> = (0..n * d).map(|_| rng.uniform()).collect();
+    let y: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            let s = &x[i * d..(i + 1) * d];
+            [s[0], s[0] * s[1], (s[1] > 0.5) as u8 as f64]
+        })
+        .collect();
+    let params = |per_leaf: usize, trends: bool| {
+        ForestParams {
+            kind: RegressorKind::ExtraTrees,
+            trees: 4,
+            min_leaf: 5,
+            max_depth: 0,
+            candidates: 0,
+            max_leaves: 8,
+            policy_max_leaves: None,
+            split_budgets: 0,
+            leaf_trends: trends,
+            growth_rows_per_leaf: per_leaf,
+        }
+        .check()
+        .expect("valid")
+    };
+    let (xs, ys) = (Rows::new(&x, d), Rows::new(&y, m));
+    let all = params(0, false).fit(xs, ys, 3);
+    let sampled = params(25, false).fit(xs, ys, 3);
+    assert_ne!(sampled, all);
+    // Refitting the leaves on every row changes none of them.
+    assert_eq!(sampled.refit(xs, ys), sampled);
+    assert!(sampled.trees().iter().all(|t| t.leaf_values().len() / m <= 8));
+    // Every row is predicted from leaves fitted on all rows: the forest's
+    // mean over the rows is the rows' mean, output by output.
+    let out = predict(&sampled, &x);
+    for j in 0..m {
+        let (p, t): (f64, f64) = (0..n).fold((0.0, 0.0), |(p, t), i| (p + out[i * m + j], t + y[i * m + j]));
+        assert!((p - t).abs() / n as f64 <= 1e-6, "output {j}: {p} against {t}");
+    }
+    // A sample as large as the rows, or leaf trends: every row, bit for bit.
+    assert_eq!(params(250, false).fit(xs, ys, 3), all);
+    assert_eq!(params(25, true).fit(xs, ys, 3), params(0, true).fit(xs, ys, 3));
+    // Fewer rows a leaf than two leaves' minimum are refused.
+    let too_few = ForestParams {
+        growth_rows_per_leaf: 9,
+        min_leaf: 5,
+        ..ForestParams::default()
+    };
+    let e = too_few.check().expect_err("refused");
+    assert!(e.to_string().contains("growth_rows_per_leaf"), "{e}");
 }

@@ -106,12 +106,32 @@ struct Scratch {
 impl Tree {
     /// Fits a tree on all rows of `input`.
     pub(crate) fn fit(input: &FitInput<'_>, rng: &mut Rng) -> Tree {
-        let n = input.x.len();
+        Tree::fit_on(input, (0..input.x.len() as u32).collect(), rng)
+    }
+
+    /// Fits a tree on the rows `idx` of `input` (distinct, increasing). A
+    /// sample of the rows is copied whenever it is no larger than the copied
+    /// range's top: its rows lie scattered over all of them, out of the
+    /// caches however few they are.
+    pub(crate) fn fit_on(input: &FitInput<'_>, idx: Vec<u32>, rng: &mut Rng) -> Tree {
+        let n = idx.len();
         let (d, m) = (input.x.cols, input.y.cols);
-        if input.copy_bytes.contains(&n.saturating_mul(d + m).saturating_mul(8)) {
+        let all = n == input.x.len();
+        let bytes = n.saturating_mul(d + m).saturating_mul(8);
+        if input.copy_bytes.contains(&bytes) || (!all && bytes <= *input.copy_bytes.end()) {
             let rows = Copied {
-                x: input.x.data.to_vec(),
-                y: input.y.data.iter().map(|&v| v as f32).collect(),
+                x: match all {
+                    true => input.x.data.to_vec(),
+                    false => idx.iter().flat_map(|&i| input.x.row(i as usize)).copied().collect(),
+                },
+                y: match all {
+                    true => input.y.data.iter().map(|&v| v as f32).collect(),
+                    false => idx
+                        .iter()
+                        .flat_map(|&i| input.y.row(i as usize))
+                        .map(|&v| v as f32)
+                        .collect(),
+                },
                 n,
                 d,
                 m,
@@ -121,7 +141,7 @@ impl Tree {
             let rows = Indexed {
                 x: input.x,
                 y: input.y,
-                idx: (0..n as u32).collect(),
+                idx,
             };
             Growth::new(input, rows).grow(rng)
         }
