@@ -542,3 +542,54 @@ fn leaf_trends_value_the_next_states_of_the_bellman_targets() {
     let means = q_at(false, false);
     assert!((means[0] - 9.0).abs() < 1e-5, "{means:?}");
 }
+
+#[test]
+fn cross_fitted_leaf_trends_value_each_fold_by_the_others() {
+    // Rows alternate folds. Fold 0: x = 0..5, r = 2x + 1, each moving to
+    // x = 5; fold 1: x = 0..5, r = 4x, each moving to x = 0. One leaf per
+    // fold (min leaf 7), γ = 0.5, two iterations. Iteration 1's folds:
+    // fold 0 mean 6, slope 20/11; fold 1 mean 10, slope 4 / 1.1 = 40/11,
+    // about the centre 2.5. Iteration 2 values fold 0's rows by fold 1's
+    // trend at 5 (10 + 100/11 = 210/11) and fold 1's by fold 0's at 0
+    // (6 - 50/11 = 16/11): the served leaf's mean is
+    // (36 + 60 + 0.5 · 6 · (210 + 16)/11) / 12 = 289/22. Valued by their own
+    // fold's trends it would be (96 + 3 · (116 + 10)/11) / 12 = 8 + 31.5/11;
+    // by the other fold's means (96 + 3 · 16) / 12 = 12.
+    let mut batch = Batch::new(1, 1);
+    for i in 0..12 {
+        let x = [(i / 2) as f64];
+        let (reward, next) = match i % 2 {
+            0 => (2.0 * x[0] + 1.0, [5.0]),
+            _ => (4.0 * x[0], [0.0]),
+        };
+        batch.push(Transition {
+            state: &x,
+            action: 0,
+            reward,
+            cost: 0.0,
+            next_state: &next,
+            done: false,
+        });
+    }
+    let mean = |trends: bool| {
+        let mut p = exact_params(1.0, BudgetMode::Axis);
+        p.algo = crate::params::Algorithm::Lagrange;
+        p.lambdas = vec![0.0];
+        p.gamma = 0.5;
+        p.gamma_c = 0.5;
+        p.iterations = 2;
+        p.tolerance = 0.0;
+        p.cross_fit = true;
+        p.regressor.min_leaf = 7;
+        p.regressor.leaf_trends = trends;
+        let policy = policy_of(&batch, p);
+        let mut q = Vec::new();
+        policy.prices()[0]
+            .q
+            .predict(&[2.5], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
+        q[0]
+    };
+    let trended = mean(true);
+    assert!((trended - 289.0 / 22.0).abs() < 1e-5, "{trended}");
+    assert!((mean(false) - 12.0).abs() < 1e-5);
+}
