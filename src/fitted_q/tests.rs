@@ -518,28 +518,10 @@ fn leaf_trends_value_the_next_states_of_the_bellman_targets() {
             done: false,
         });
     }
-    let q_at = |trends: bool, cross_fit: bool| {
-        let mut p = exact_params(1.0, BudgetMode::Axis);
-        p.algo = crate::params::Algorithm::Lagrange;
-        p.lambdas = vec![0.0];
-        p.gamma = 0.5;
-        p.gamma_c = 0.5;
-        p.iterations = 2;
-        p.tolerance = 0.0;
-        p.cross_fit = cross_fit;
-        p.regressor.min_leaf = 4;
-        p.regressor.leaf_trends = trends;
-        let policy = policy_of(&batch, p);
-        let mut q = Vec::new();
-        policy.prices()[0]
-            .q
-            .predict(&[0.0], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
-        q
-    };
-    let trended = q_at(true, false);
+    let trended = two_lagrange_iterations(&batch, 4, false, true);
     assert!((trended[0] - 124.0 / 11.0).abs() < 1e-5, "{trended:?}");
     assert_eq!(trended[1], 0.0);
-    let means = q_at(false, false);
+    let means = two_lagrange_iterations(&batch, 4, false, false);
     assert!((means[0] - 9.0).abs() < 1e-5, "{means:?}");
 }
 
@@ -571,25 +553,29 @@ fn cross_fitted_leaf_trends_value_each_fold_by_the_others() {
             done: false,
         });
     }
-    let mean = |trends: bool| {
-        let mut p = exact_params(1.0, BudgetMode::Axis);
-        p.algo = crate::params::Algorithm::Lagrange;
-        p.lambdas = vec![0.0];
-        p.gamma = 0.5;
-        p.gamma_c = 0.5;
-        p.iterations = 2;
-        p.tolerance = 0.0;
-        p.cross_fit = true;
-        p.regressor.min_leaf = 7;
-        p.regressor.leaf_trends = trends;
-        let policy = policy_of(&batch, p);
-        let mut q = Vec::new();
-        policy.prices()[0]
-            .q
-            .predict(&[2.5], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
-        q[0]
-    };
-    let trended = mean(true);
+    let trended = two_lagrange_iterations(&batch, 7, true, true)[0];
     assert!((trended - 289.0 / 22.0).abs() < 1e-5, "{trended}");
-    assert!((mean(false) - 12.0).abs() < 1e-5);
+    assert!((two_lagrange_iterations(&batch, 7, true, false)[0] - 12.0).abs() < 1e-5);
+}
+
+/// The served (Q_r, Q_c) of a one-price Lagrangian model (λ = 0) after two
+/// iterations with γ = 0.5, one CART tree of leaves of at least `min_leaf`
+/// rows, read at x = 0.
+fn two_lagrange_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, trends: bool) -> Vec<f64> {
+    let mut p = exact_params(1.0, BudgetMode::Axis);
+    p.algo = crate::params::Algorithm::Lagrange;
+    p.lambdas = vec![0.0];
+    p.gamma = 0.5;
+    p.gamma_c = 0.5;
+    p.iterations = 2;
+    p.tolerance = 0.0;
+    p.cross_fit = cross_fit;
+    p.regressor.min_leaf = min_leaf;
+    p.regressor.leaf_trends = trends;
+    let policy = policy_of(batch, p);
+    let mut q = Vec::new();
+    policy.prices()[0]
+        .q
+        .predict(&[0.0], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
+    q
 }
