@@ -246,6 +246,16 @@ pub struct TrainArgs {
     /// `regressor.leaf_trends`. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,
+    /// Lagrangian model: an episode's first step reads each price's
+    /// estimates as the mean of the last Bellman targets of this many batch
+    /// rows of its action nearest to the state (states scaled by their
+    /// standard deviations), kept in the model (at most 131,072 rows),
+    /// instead of the trees' leaves, whose mean at the edge of the states
+    /// is that of rows on one side of it (docs/quality.md). `auto`: 10
+    /// rows at 5,000 rows of an action, as their 2/3 power. Config key
+    /// `start_neighbours`; 0 for the trees. [default: 0]
+    #[arg(long)]
+    pub start_neighbours: Option<crate::params::StartNeighbours>,
     /// BFTQ: read every Q_c as the trees' mean plus this many times their
     /// standard deviation (an upper bound where they disagree on the cost),
     /// in training and serving. [default: 0]

@@ -118,6 +118,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
     if let Some(v) = a.leaf_trends {
         p.regressor.leaf_trends = v;
     }
+    if let Some(v) = a.start_neighbours {
+        p.start_neighbours = v;
+    }
     if a.actions.is_some() {
         p.actions = a.actions;
     }
@@ -306,6 +309,14 @@ fn model_parts(p: &crate::policy::BudgetedPolicy) -> Result<serde_json::Value> {
         Kind::Lagrange { prices } => {
             for price in prices {
                 q_parts(&price.q, price.lambda, &mut parts)?;
+            }
+            if let Some(t) = p.start_table() {
+                parts.push(serde_json::json!({
+                    "part": "start",
+                    "neighbours": t.actions.iter().map(|r| r.neighbours).collect::<Vec<_>>(),
+                    "rows": t.actions.iter().map(|r| r.states.len() / p.state_dim()).sum::<usize>(),
+                    "bytes": postcard::to_stdvec(t)?.len(),
+                }));
             }
         }
         Kind::Bftq { variants } => {

@@ -104,6 +104,10 @@ pub struct ExperimentArgs {
     /// never have them. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,
+    /// Suite: first-step neighbours for `lagrange` and `ftq`, as `bftq
+    /// train --start-neighbours`. [default: 0, the trees]
+    #[arg(long)]
+    pub start_neighbours: Option<crate::params::StartNeighbours>,
     /// World JSON for fig6; default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -234,6 +238,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.leaf_trends {
         cfg.lagrange_leaf_trends = v;
+    }
+    if let Some(v) = a.start_neighbours {
+        cfg.lagrange_start_neighbours = v;
     }
     cfg
 }

@@ -602,8 +602,9 @@ impl<'a> Fqe<'a> {
                     &self.params,
                     &mut (),
                     &bootstrap,
+                    false,
                 )
-                .0
+                .q
             })
             .collect()
     }

@@ -29,7 +29,7 @@ use super::{BudgetResult, evaluate};
 use crate::env::{Env, World, generate};
 use crate::model::Model;
 use crate::optimum::{OptimumParams, OptimumReport, optimum};
-use crate::params::{Algorithm, TrainParams};
+use crate::params::{Algorithm, StartNeighbours, TrainParams};
 use crate::policy::{BudgetedPolicy, Mode};
 use crate::rng::Rng;
 
@@ -56,6 +56,10 @@ pub struct SuiteConfig {
     /// the BFTQ methods never have them.
     #[serde(default)]
     pub lagrange_leaf_trends: bool,
+    /// First-step neighbours for `lagrange` and `ftq` (`bftq train
+    /// --start-neighbours`); 0 (left out when written): the trees.
+    #[serde(default, skip_serializing_if = "StartNeighbours::is_off")]
+    pub lagrange_start_neighbours: StartNeighbours,
     /// The LP optimum's settings (its seed is the suite's).
     pub optimum_spacing: f64,
     pub optimum_episodes: usize,
@@ -78,6 +82,7 @@ impl Default for SuiteConfig {
             train: TrainParams::default(),
             lagrange_cross_fit: true,
             lagrange_leaf_trends: false,
+            lagrange_start_neighbours: StartNeighbours::Off,
             optimum_spacing: 0.25,
             optimum_episodes: 2000,
             seed: 0,
@@ -198,6 +203,11 @@ fn train(
         action_names: Some(world.action_names()),
         // No bound on a Lagrangian model's cost: the setting is BFTQ's.
         cost_kappa: if lagrange { 0.0 } else { cfg.train.cost_kappa },
+        start_neighbours: if lagrange {
+            cfg.lagrange_start_neighbours
+        } else {
+            StartNeighbours::Off
+        },
         regressor: crate::params::ForestParams {
             leaf_trends: lagrange && cfg.lagrange_leaf_trends,
             ..cfg.train.regressor

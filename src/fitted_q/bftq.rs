@@ -63,7 +63,8 @@ fn train_variant(
     let bootstrap = |live: &[usize], select: &[f64], value: &[f64], targets: &mut [f64]| {
         bellman_targets(live, select, value, block, &solve, gamma, gamma_c, targets);
     };
-    let (q, mut report) = iterate(batch, n_actions, by_action, grid, params, obs, &bootstrap);
+    let super::iterate::Iterated { q, mut report, .. } =
+        iterate(batch, n_actions, by_action, grid, params, obs, &bootstrap, false);
     obs.stage("fitting π and b");
     let t = Instant::now();
     let pi_b = fit_policy(batch, n_actions, &q, params, &solve);

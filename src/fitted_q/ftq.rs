@@ -11,7 +11,7 @@ use super::iterate::iterate;
 use super::{ByAction, Observer, PriceReport, TrainReport};
 use crate::dataset::Batch;
 use crate::params::ValidTrainParams;
-use crate::policy::{FTQ_GRID, Price, QFunctions, greedy};
+use crate::policy::{FTQ_GRID, Price, QFunctions, StartTable, greedy};
 
 pub(super) fn train(
     batch: &Batch,
@@ -20,27 +20,36 @@ pub(super) fn train(
     obs: &mut dyn Observer,
 ) -> (QFunctions, TrainReport) {
     let by_action = ByAction::new(batch, n_actions);
-    train_at(batch, n_actions, &by_action, params, params.get().lambda, obs)
+    let (q, report, _) = train_at(batch, n_actions, &by_action, params, params.get().lambda, obs, false);
+    (q, report)
 }
 
 /// A Lagrangian model's prices: FTQ(λ) at each λ of the settings, in
 /// order, with the same seed. The report's iterations are the first
-/// price's; `prices` has the others'.
+/// price's; `prices` has the others'. With `start_neighbours`, the table
+/// of the batch's rows and each price's last targets that the first step
+/// reads ([`StartTable`]).
 pub(super) fn train_prices(
     batch: &Batch,
     n_actions: usize,
     params: &ValidTrainParams,
     obs: &mut dyn Observer,
-) -> (Vec<Price>, TrainReport) {
+) -> (Vec<Price>, TrainReport, Option<StartTable>) {
     let started = Instant::now();
     let by_action = ByAction::new(batch, n_actions);
+    let neighbours = params.get().start_neighbours;
+    let mut table = (!neighbours.is_off())
+        .then(|| StartTable::new(&batch.states, batch.state_dim, &batch.actions, n_actions, neighbours));
     let mut prices = Vec::new();
     let mut report = TrainReport::default();
     for (i, &lambda) in params.get().lambdas.iter().enumerate() {
         if i > 0 {
             obs.variant(&format!("price λ = {lambda}"));
         }
-        let (q, r) = train_at(batch, n_actions, &by_action, params, lambda, obs);
+        let (q, r, t) = train_at(batch, n_actions, &by_action, params, lambda, obs, table.is_some());
+        if let (Some(table), Some(t)) = (table.as_mut(), t) {
+            table.push_price(&batch.actions, &t);
+        }
         if i == 0 {
             report = r;
         } else {
@@ -54,7 +63,7 @@ pub(super) fn train_prices(
         prices.push(Price { lambda, q });
     }
     report.total_s = started.elapsed().as_secs_f64();
-    (prices, report)
+    (prices, report, table)
 }
 
 fn train_at(
@@ -64,7 +73,8 @@ fn train_at(
     params: &ValidTrainParams,
     lambda: f64,
     obs: &mut dyn Observer,
-) -> (QFunctions, TrainReport) {
+    keep_targets: bool,
+) -> (QFunctions, TrainReport, Option<Vec<f64>>) {
     let started = Instant::now();
     let p = params.get();
     let (gamma, gamma_c) = (p.gamma, p.gamma_c);
@@ -78,7 +88,17 @@ fn train_at(
             targets[2 * i + 1] += gamma_c * value[2 * a + 1];
         }
     };
-    let (q, mut report) = iterate(batch, n_actions, by_action, &FTQ_GRID, params, obs, &bootstrap);
+    let it = iterate(
+        batch,
+        n_actions,
+        by_action,
+        &FTQ_GRID,
+        params,
+        obs,
+        &bootstrap,
+        keep_targets,
+    );
+    let mut report = it.report;
     report.total_s = started.elapsed().as_secs_f64();
-    (q, report)
+    (it.q, report, it.targets)
 }

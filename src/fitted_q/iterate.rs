@@ -48,8 +48,19 @@ pub(crate) fn chunk_size(default: usize) -> usize {
     default
 }
 
+/// What [`iterate`] fitted: the last Q-functions, how it went, and with
+/// `keep_targets` the targets they were fitted on (`n x k x [r, c]`).
+pub(crate) struct Iterated {
+    pub q: QFunctions,
+    pub report: TrainReport,
+    pub targets: Option<Vec<f64>>,
+}
+
 /// Iterates fitted-Q on `batch` over `grid` until the targets move less than
-/// the tolerance or the cap is hit. Returns the last Q-functions.
+/// the tolerance or the cap is hit. Returns the last Q-functions, and the
+/// targets they were fitted on when `keep_targets` (a batch's worth of
+/// them: asked only by a Lagrangian model's first-step table).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn iterate(
     batch: &Batch,
     n_actions: usize,
@@ -58,7 +69,8 @@ pub(crate) fn iterate(
     params: &ValidTrainParams,
     obs: &mut dyn Observer,
     bootstrap: &Bootstrap<'_>,
-) -> (QFunctions, TrainReport) {
+    keep_targets: bool,
+) -> Iterated {
     let p = params.get();
     let (n, d, k) = (batch.len(), batch.state_dim, grid.len());
     // Cross-fitting folds: alternate rows.
@@ -125,7 +137,11 @@ pub(crate) fn iterate(
     let Current::One(q) = q else {
         unreachable!("the last iteration fits one set of Q-functions")
     };
-    (q, report)
+    Iterated {
+        q,
+        report,
+        targets: keep_targets.then_some(targets),
+    }
 }
 
 /// The cross-fitting fold of batch row `i`.

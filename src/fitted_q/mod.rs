@@ -104,15 +104,17 @@ pub fn train(
             )
         }
         Algorithm::Lagrange => {
-            let (prices, report) = ftq::train_prices(batch, n_actions, params, observer);
+            let (prices, report, table) = ftq::train_prices(batch, n_actions, params, observer);
             let free = free_in_batch(
                 n_actions,
                 batch.actions.iter().copied().zip(batch.costs.iter().copied()),
             );
-            (
-                BudgetedPolicy::lagrange(batch.state_dim, action_names, prices, free),
-                report,
-            )
+            let policy = BudgetedPolicy::lagrange(batch.state_dim, action_names, prices, free);
+            let policy = match table {
+                Some(t) => policy.and_then(|p| p.with_start(t)),
+                None => policy,
+            };
+            (policy, report)
         }
     };
     Ok(Trained {

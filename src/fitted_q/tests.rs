@@ -499,30 +499,52 @@ fn frozen_trees_keep_the_splits_of_their_last_growth_and_take_new_leaves() {
 
 #[test]
 fn leaf_trends_value_the_next_states_of_the_bellman_targets() {
-    // One action, states x = 0..5 with r = 2x + 1 and no cost, each moving
-    // to x = 5; one tree whose leaf holds all six rows (min leaf 4: no
+    // `rising_to_five`; one tree whose leaf holds all six rows (min leaf 4: no
     // split), γ = 0.5, two iterations. Iteration 1 fits Q1 = r: mean 6,
     // ridge slope 35 / (17.5 · 1.1) = 20/11 about the centre 2.5, so its
     // trend at x = 5 is 6 + 50/11 (inside the targets' range 1..11).
     // Iteration 2's targets are r + 0.5 · Q1(5): with the trend's value the
     // leaf's mean is 6 + 3 + 25/11 = 124/11; with the mean's, 6 + 3 = 9.
-    let mut batch = Batch::new(1, 1);
-    for i in 0..6 {
-        let x = [i as f64];
-        batch.push(Transition {
-            state: &x,
-            action: 0,
-            reward: 2.0 * i as f64 + 1.0,
-            cost: 0.0,
-            next_state: &[5.0],
-            done: false,
-        });
-    }
+    let batch = rising_to_five();
     let trended = two_lagrange_iterations(&batch, 4, false, true);
     assert!((trended[0] - 124.0 / 11.0).abs() < 1e-5, "{trended:?}");
     assert_eq!(trended[1], 0.0);
     let means = two_lagrange_iterations(&batch, 4, false, false);
     assert!((means[0] - 9.0).abs() < 1e-5, "{means:?}");
+}
+
+#[test]
+fn the_first_steps_neighbours_average_the_last_targets_of_the_rows_nearest_to_it() {
+    // The batch of the test above: x = 0..5, r = 2x + 1, every row moving
+    // to x = 5, one leaf of all six rows, γ = 0.5, two iterations. Q1 is
+    // the leaf's mean 6, so the last targets are r + 0.5 · 6 = 2x + 4 and
+    // the served leaf's mean is 9. With two neighbours the first step reads
+    // the mean target of the two rows nearest to its state: 5 at x = 0
+    // (rows 0 and 1), 13 at x = 4.6 (rows 5 and 4); a later step, 9.
+    let batch = rising_to_five();
+    let mut p = two_lagrange_params(4, false, false);
+    p.start_neighbours = crate::params::StartNeighbours::Rows(2);
+    let policy = policy_of(&batch, p);
+    let table = policy.start_table().expect("a table");
+    assert_eq!(
+        table.actions[0].targets,
+        vec![vec![4.0, 0.0, 6.0, 0.0, 8.0, 0.0, 10.0, 0.0, 12.0, 0.0, 14.0, 0.0]]
+    );
+    let mut rng = Rng::new(1);
+    for (x, want) in [(0.0, 5.0), (4.6, 13.0)] {
+        let d = policy.act(&[x], 1.0, Mode::Fitted, &mut rng).expect("acts");
+        assert_eq!((d.expected_reward, d.expected_cost), (want, 0.0), "x = {x}");
+        let later = policy
+            .decide(
+                &[x],
+                1.0,
+                Some(d.floor.expect("a price").variant),
+                Mode::Fitted,
+                &mut rng,
+            )
+            .expect("acts");
+        assert!((later.expected_reward - 9.0).abs() < 1e-5, "{later:?}");
+    }
 }
 
 #[test]
@@ -558,10 +580,27 @@ fn cross_fitted_leaf_trends_value_each_fold_by_the_others() {
     assert!((two_lagrange_iterations(&batch, 7, true, false)[0] - 12.0).abs() < 1e-5);
 }
 
-/// The served (Q_r, Q_c) of a one-price Lagrangian model (λ = 0) after two
-/// iterations with γ = 0.5, one CART tree of leaves of at least `min_leaf`
-/// rows, read at x = 0.
-fn two_lagrange_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, trends: bool) -> Vec<f64> {
+/// One action, states x = 0..5 with r = 2x + 1 and no cost, each moving
+/// to x = 5.
+fn rising_to_five() -> Batch {
+    let mut batch = Batch::new(1, 1);
+    for i in 0..6 {
+        let x = [i as f64];
+        batch.push(Transition {
+            state: &x,
+            action: 0,
+            reward: 2.0 * i as f64 + 1.0,
+            cost: 0.0,
+            next_state: &[5.0],
+            done: false,
+        });
+    }
+    batch
+}
+
+/// A one-price Lagrangian model's settings (λ = 0): two iterations with
+/// γ = 0.5, one CART tree of leaves of at least `min_leaf` rows.
+fn two_lagrange_params(min_leaf: usize, cross_fit: bool, trends: bool) -> TrainParams {
     let mut p = exact_params(1.0, BudgetMode::Axis);
     p.algo = crate::params::Algorithm::Lagrange;
     p.lambdas = vec![0.0];
@@ -572,7 +611,12 @@ fn two_lagrange_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, tren
     p.cross_fit = cross_fit;
     p.regressor.min_leaf = min_leaf;
     p.regressor.leaf_trends = trends;
-    let policy = policy_of(batch, p);
+    p
+}
+
+/// The served (Q_r, Q_c) of [`two_lagrange_params`]' model, read at x = 0.
+fn two_lagrange_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, trends: bool) -> Vec<f64> {
+    let policy = policy_of(batch, two_lagrange_params(min_leaf, cross_fit, trends));
     let mut q = Vec::new();
     policy.prices()[0]
         .q

@@ -12,7 +12,7 @@ use crate::dataset::Summary;
 use crate::fitted_q::TrainReport;
 use crate::hash::{Fnv64, fnv1a64};
 use crate::params::{Algorithm, TrainParams, budget_grid};
-use crate::policy::BudgetedPolicy;
+use crate::policy::{BudgetedPolicy, StartTable};
 
 const MAGIC: &[u8; 8] = b"BFTQMODL";
 /// The newest format this build reads and writes. A model without price
@@ -26,8 +26,12 @@ const MAGIC: &[u8; 8] = b"BFTQMODL";
 /// format 4: the record of its first price, then its other prices and its
 /// free actions. A Lagrangian model whose leaves hold linear trends
 /// (`leaf_trends`) as format 5: format 4's payload, then the trends, which a
-/// build that does not know them refuses instead of serving the means.
-pub const FORMAT_VERSION: u32 = 5;
+/// build that does not know them refuses instead of serving the means. A
+/// Lagrangian model whose first step reads the batch rows nearest to its
+/// state (`start_neighbours`) as format 6: format 4's payload, then the
+/// trends if its settings have `leaf_trends`, then the rows
+/// ([`crate::policy::StartTable`]).
+pub const FORMAT_VERSION: u32 = 6;
 const HEADER: usize = 8 + 4 + 8;
 
 /// A model file that cannot be written or read.
@@ -97,7 +101,10 @@ impl Model {
         let info = serde_json::to_vec(&self.info).map_err(|e| encode(e.to_string()))?;
         let (record, tail) = RecordRef::of(&self.policy, self.info.params.lambda);
         let trends = trends_of(&self.policy);
-        let version = if trends.is_some() {
+        let start = self.policy.start_table();
+        let version = if start.is_some() {
+            6
+        } else if trends.is_some() {
             5
         } else if matches!(tail, TailRef::Lagrange(_)) {
             4
@@ -119,7 +126,11 @@ impl Model {
             Some(t) => size(postcard::serialize_with_flavor(t, ser_flavors::Size::default()))?,
             None => 0,
         };
-        let payload_len = 8 + info.len() + record_len + floored_len + trends_len;
+        let start_len = match start {
+            Some(t) => size(postcard::serialize_with_flavor(t, ser_flavors::Size::default()))?,
+            None => 0,
+        };
+        let payload_len = 8 + info.len() + record_len + floored_len + trends_len + start_len;
         let mut w = std::io::BufWriter::with_capacity(1 << 16, w);
         w.write_all(MAGIC).map_err(io)?;
         w.write_all(&u32::to_le_bytes(version)).map_err(io)?;
@@ -138,6 +149,9 @@ impl Model {
             serialized = postcard::to_io(&tail, &mut payload).map(|_| ());
         }
         if let (true, Some(t)) = (serialized.is_ok(), &trends) {
+            serialized = postcard::to_io(t, &mut payload).map(|_| ());
+        }
+        if let (true, Some(t)) = (serialized.is_ok(), start) {
             serialized = postcard::to_io(t, &mut payload).map(|_| ());
         }
         if let Err(e) = serialized {
@@ -253,7 +267,7 @@ impl Model {
         }
         let cannot = |e: postcard::Error| corrupt(format!("cannot decode the policy: {e}"));
         let (mut record, mut rest): (Record, &[u8]) = postcard::take_from_bytes(policy).map_err(cannot)?;
-        let (mut floored, mut lagrange) = (Vec::new(), None);
+        let (mut floored, mut lagrange, mut start) = (Vec::new(), None, None);
         let invalid = |reason| ModelError::Invalid {
             path: path.clone(),
             reason,
@@ -261,10 +275,15 @@ impl Model {
         if version >= 4 {
             let mut tail: LagrangeTail;
             (tail, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
-            if version == 5 {
+            if version == 5 || (version == 6 && info.params.regressor.leaf_trends) {
                 let trends: Trends;
                 (trends, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
                 record.attach_trends(Some(&mut tail), trends).map_err(invalid)?;
+            }
+            if version == 6 {
+                let table: StartTable;
+                (table, rest) = postcard::take_from_bytes(rest).map_err(cannot)?;
+                start = Some(table);
             }
             lagrange = Some(tail);
         } else if version >= 2 {
@@ -276,10 +295,13 @@ impl Model {
         if !rest.is_empty() {
             return Err(corrupt(format!("{} bytes after the policy", rest.len())));
         }
-        let policy = record
+        let mut policy = record
             .into_policy(floored, lagrange)
             .map_err(invalid)?
             .with_cost_kappa(kappa);
+        if let Some(table) = start {
+            policy = policy.with_start(table).map_err(invalid)?;
+        }
         let model = Model { info, policy };
         model.validate().map_err(invalid)?;
         Ok(model)
@@ -307,6 +329,9 @@ impl Model {
         }
         if let Some(t) = trends_of(&self.policy) {
             postcard::to_io(&t, &mut h).map_err(encode)?;
+        }
+        if let Some(t) = self.policy.start_table() {
+            postcard::to_io(t, &mut h).map_err(encode)?;
         }
         let mut h = h.hash;
         h.write(&postcard::to_stdvec(&self.info.params).map_err(encode)?);
@@ -355,6 +380,24 @@ impl Model {
                 "leaf trends {} in the policy, leaf_trends {} in the training settings",
                 if trends_of(p).is_some() { "present" } else { "absent" },
                 params.regressor.leaf_trends
+            ));
+        }
+        let d = p.state_dim();
+        let agrees = match p.start_table() {
+            None => params.start_neighbours.is_off(),
+            Some(t) => t
+                .actions
+                .iter()
+                .all(|r| r.neighbours == params.start_neighbours.rows(r.states.len() / d)),
+        };
+        if !agrees {
+            return Err(format!(
+                "the first step's neighbours {} disagree with start_neighbours {} in the training settings",
+                p.start_table().map_or("absent".into(), |t| format!(
+                    "{:?}",
+                    t.actions.iter().map(|r| r.neighbours).collect::<Vec<_>>()
+                )),
+                params.start_neighbours
             ));
         }
         let floors = p.variants().iter().skip(1).map(|v| v.floor).collect::<Vec<_>>();

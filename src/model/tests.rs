@@ -490,6 +490,63 @@ fn leaf_trends_make_a_format_5_file_and_come_back_whole() {
 }
 
 #[test]
+fn first_step_neighbours_make_a_format_6_file_and_come_back_whole() {
+    for trends in [false, true] {
+        let mut p = TrainParams {
+            algo: crate::params::Algorithm::Lagrange,
+            lambdas: vec![0.0, 2.0],
+            start_neighbours: crate::params::StartNeighbours::Rows(7),
+            ..TrainParams::default()
+        };
+        p.regressor.leaf_trends = trends;
+        let m = model_of(p);
+        let table = m.policy.start_table().expect("a table");
+        // Seven rows of each action, or all it has (this batch's are few).
+        let d = m.policy.state_dim();
+        assert!(
+            table
+                .actions
+                .iter()
+                .all(|r| r.neighbours == (r.states.len() / d).min(7)),
+            "{:?}",
+            table
+                .actions
+                .iter()
+                .map(|r| (r.neighbours, r.states.len() / d))
+                .collect::<Vec<_>>()
+        );
+        let bytes = m.to_bytes().expect("encodes");
+        assert_eq!(u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]), 6);
+        let back = Model::from_bytes(&bytes, "m").expect("loads");
+        assert_eq!(back, m);
+        assert_eq!(back.fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+        // The same prices without the table: another file, another fingerprint.
+        let mut plain = m.info.params.clone();
+        plain.start_neighbours = crate::params::StartNeighbours::Off;
+        assert_ne!(model_of(plain).fingerprint().expect("fp"), m.fingerprint().expect("fp"));
+        // The settings must say the model has the table, with its neighbours.
+        let mut unsaid = m.clone();
+        unsaid.info.params.start_neighbours = crate::params::StartNeighbours::Rows(2);
+        let e = Model::from_bytes(&unsaid.to_bytes().expect("encodes"), "m").expect_err("refused");
+        assert!(e.to_string().contains("disagree with start_neighbours 2"), "{e}");
+        // Format 6 read as format 4 or 5: the table is left over or misread.
+        let mut older = bytes.clone();
+        older[8] = if trends { 5 } else { 4 };
+        let body = older.len() - 8;
+        let sum = fnv1a64(&older[20..body]);
+        older[body..].copy_from_slice(&sum.to_le_bytes());
+        assert!(Model::from_bytes(&older, "m").is_err());
+    }
+    // Only a Lagrangian model has one.
+    let p = TrainParams {
+        start_neighbours: crate::params::StartNeighbours::Auto,
+        ..TrainParams::default()
+    };
+    let e = p.check().expect_err("refused");
+    assert!(e.to_string().contains("start_neighbours"), "{e}");
+}
+
+#[test]
 fn a_lagrangian_first_step_reads_its_prices_at_their_trends() {
     // The built-in world's start is the corner (0, 0) of its states.
     let world = crate::env::World::paper_5x5();

@@ -90,6 +90,17 @@ pub struct TrainParams {
     /// increasing). Left out of the record when empty (every other model).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lambdas: Vec<f64>,
+    /// Lagrange only: an episode's first step reads each price's estimates
+    /// at its state as the mean of the last iteration's Bellman targets of
+    /// the batch rows of that price's action nearest to it (this many, in
+    /// states scaled by their standard deviations), kept in the model,
+    /// instead of the trees' leaves, which at the edge of the states average
+    /// rows that all lie on one side of it. `auto`: 10 rows at 5,000 rows
+    /// of the action, growing as the rows' 2/3 power (the rate of a
+    /// nearest-neighbour mean's error on 2-D states). 0 (the default): the
+    /// trees. Left out of the record when 0.
+    #[serde(skip_serializing_if = "StartNeighbours::is_off")]
+    pub start_neighbours: StartNeighbours,
     pub regressor: ForestParams,
     pub seed: u64,
     /// Number of actions (default: the largest index in the batch + 1).
@@ -119,6 +130,7 @@ impl Default for TrainParams {
             cost_kappa: 0.0,
             floors: Vec::new(),
             lambdas: Vec::new(),
+            start_neighbours: StartNeighbours::Off,
             regressor: ForestParams::default(),
             seed: 0,
             actions: None,
@@ -132,6 +144,92 @@ impl Default for TrainParams {
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
+
+/// How many batch rows a Lagrangian model's first step averages
+/// (`start_neighbours`): none (the trees), a number, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StartNeighbours {
+    #[default]
+    Off,
+    Rows(usize),
+    Auto,
+}
+
+impl StartNeighbours {
+    pub fn is_off(&self) -> bool {
+        *self == StartNeighbours::Off
+    }
+
+    /// The rows averaged for an action with `n` rows (0 when it has none).
+    pub fn rows(&self, n: usize) -> usize {
+        let k = match *self {
+            StartNeighbours::Off => 0,
+            StartNeighbours::Rows(k) => k,
+            StartNeighbours::Auto => (10.0 * (n as f64 / 5000.0).powf(2.0 / 3.0)).round() as usize,
+        };
+        k.clamp(usize::from(n > 0 && !self.is_off()), n)
+    }
+}
+
+impl std::fmt::Display for StartNeighbours {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StartNeighbours::Off => write!(f, "0"),
+            StartNeighbours::Rows(k) => write!(f, "{k}"),
+            StartNeighbours::Auto => write!(f, "auto"),
+        }
+    }
+}
+
+impl std::str::FromStr for StartNeighbours {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "auto" => Ok(StartNeighbours::Auto),
+            t => match t.parse::<usize>() {
+                Ok(0) => Ok(StartNeighbours::Off),
+                Ok(k) => Ok(StartNeighbours::Rows(k)),
+                Err(_) => Err(format!("`auto` or a number of rows, found `{s}`")),
+            },
+        }
+    }
+}
+
+/// In a record and a config: `"auto"` or the number (0 for none).
+impl Serialize for StartNeighbours {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            StartNeighbours::Off => s.serialize_u64(0),
+            StartNeighbours::Rows(k) => s.serialize_u64(*k as u64),
+            StartNeighbours::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for StartNeighbours {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Repr {
+            Count(u64),
+            Word(String),
+        }
+        match Repr::deserialize(d)? {
+            Repr::Count(0) => Ok(StartNeighbours::Off),
+            Repr::Count(k) => Ok(StartNeighbours::Rows(
+                usize::try_from(k).map_err(serde::de::Error::custom)?,
+            )),
+            Repr::Word(w) if w == "auto" => Ok(StartNeighbours::Auto),
+            Repr::Word(w) => Err(serde::de::Error::custom(format!(
+                "start_neighbours: `auto` or a number of rows, found `{w}`"
+            ))),
+        }
+    }
+}
+
+/// `start_neighbours` at most.
+pub const MAX_START_NEIGHBOURS: usize = 10_000;
 
 fn is_zero_usize(v: &usize) -> bool {
     *v == 0
@@ -208,6 +306,20 @@ impl TrainParams {
                 "leaf_trends",
                 "false with freeze_after (refitted leaves keep no trend)",
                 true,
+            ));
+        }
+        if !self.start_neighbours.is_off() && self.algo != Algorithm::Lagrange {
+            return Err(ParamsError::new(
+                "start_neighbours",
+                "0 unless the algorithm is lagrange (its first step reads them)",
+                self.start_neighbours,
+            ));
+        }
+        if matches!(self.start_neighbours, StartNeighbours::Rows(k) if k > MAX_START_NEIGHBOURS) {
+            return Err(ParamsError::new(
+                "start_neighbours",
+                "auto or an integer in 0..=10000",
+                self.start_neighbours,
             ));
         }
         if self.lambda != 0.0 && self.algo == Algorithm::Lagrange {

@@ -1,7 +1,7 @@
 //! The policy type: FTQ's greedy policy or BFTQ's budgeted one with its
 //! price-floor variants, checked whole when it is assembled.
 
-use super::{PolicyError, PolicyTargets, Price, QFunctions, Variant, VariantId};
+use super::{PolicyError, PolicyTargets, Price, QFunctions, StartTable, Variant, VariantId};
 use crate::params::Algorithm;
 
 /// What decides.
@@ -30,6 +30,9 @@ pub struct BudgetedPolicy {
     /// off its Q_c once when the policy is assembled; Lagrange: one set,
     /// from the batch (recorded in the model).
     pub(super) free: Vec<Vec<bool>>,
+    /// Lagrange with `start_neighbours`: the rows its first step reads
+    /// ([`super::start`]).
+    pub(super) start: Option<StartTable>,
 }
 
 impl BudgetedPolicy {
@@ -44,6 +47,7 @@ impl BudgetedPolicy {
             grid: super::FTQ_GRID.to_vec(),
             kind: Kind::Ftq { lambda, q },
             free: Vec::new(),
+            start: None,
         };
         p.check_parts()?;
         Ok(p)
@@ -81,6 +85,7 @@ impl BudgetedPolicy {
             grid,
             kind: Kind::Bftq { variants },
             free: Vec::new(),
+            start: None,
         };
         p.check_parts()?;
         // After the shapes are checked: a loaded model's may be wrong.
@@ -118,6 +123,7 @@ impl BudgetedPolicy {
             grid: super::FTQ_GRID.to_vec(),
             kind: Kind::Lagrange { prices },
             free: vec![free],
+            start: None,
         };
         p.check_parts()?;
         Ok(p)
@@ -141,6 +147,23 @@ impl BudgetedPolicy {
                 v.pi_b.validate(d, k, PolicyTargets::width(n))
             }),
         }
+    }
+
+    /// The same Lagrangian policy whose first step reads its estimates off
+    /// `table` ([`super::start`]); refused for another model, or when the
+    /// table does not fit the states, actions and prices.
+    pub fn with_start(mut self, table: StartTable) -> Result<Self, String> {
+        let Kind::Lagrange { prices } = &self.kind else {
+            return Err(format!("first-step neighbours for a {} model", self.algorithm()));
+        };
+        table.validate(self.state_dim, self.n_actions(), prices.len())?;
+        self.start = Some(table);
+        Ok(self)
+    }
+
+    /// The rows a Lagrangian model's first step reads, if it has them.
+    pub fn start_table(&self) -> Option<&StartTable> {
+        self.start.as_ref()
     }
 
     /// FTQ, BFTQ or Lagrange, and their parts.

@@ -13,6 +13,10 @@
 //! to its end; the budget passes on unchanged (the promise is the
 //! episode's expected cost, kept by the first step's mixture).
 //!
+//! With a start table ([`super::start`]), the first step reads each
+//! price's estimates at its greedy action off the batch rows nearest to the
+//! state instead of the trees' leaves.
+//!
 //! A zero budget plays only free actions at every step
 //! ([`super::zero_budget`]): the actions that cost nothing in every row of
 //! the batch, recorded in the model. So does a first step whose every price
@@ -86,13 +90,14 @@ impl BudgetedPolicy {
             return d;
         }
         // Each price's greedy action by its Q-functions' means, its
-        // estimates from their trends where the leaves have them: a leaf's
+        // estimates from the start table's nearest rows where the model has
+        // one, else from the leaves' trends where they have them: a leaf's
         // mean is the value at the centre of its rows, and an episode often
         // starts at the edge of the states (docs/quality.md).
-        let greedy: Vec<(usize, f64, f64)> = (0..prices.len())
+        let mut greedy: Vec<(usize, f64, f64)> = (0..prices.len())
             .map(|k| {
                 let (a, q_r, q_c, _) = greedy_of(k);
-                if !prices[k].q.has_trends() {
+                if self.start.is_some() || !prices[k].q.has_trends() {
                     return (a, q_r, q_c);
                 }
                 let mut block = Vec::new();
@@ -100,6 +105,14 @@ impl BudgetedPolicy {
                 (a, block[2 * a], block[2 * a + 1])
             })
             .collect();
+        if let Some(table) = &self.start {
+            let actions: Vec<usize> = greedy.iter().map(|g| g.0).collect();
+            for (g, near) in greedy.iter_mut().zip(table.estimates(state, &actions)) {
+                if let Some((q_r, q_c)) = near {
+                    (g.1, g.2) = (q_r, q_c);
+                }
+            }
+        }
         let mut points: Vec<Point> = greedy
             .iter()
             .enumerate()

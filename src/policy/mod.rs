@@ -20,6 +20,7 @@ mod budgeted;
 mod decision;
 mod lagrange;
 mod q;
+mod start;
 mod stepper;
 mod variant;
 mod zero_budget;
@@ -30,6 +31,7 @@ pub use budgeted::{BudgetedPolicy, Kind};
 pub use decision::{Decision, Floor, VariantId};
 pub use lagrange::{Price, free_in_batch};
 pub use q::{QFunctions, QScratch, hull_points};
+pub use start::{MAX_START_ROWS, StartRows, StartTable};
 pub use stepper::Stepper;
 pub use variant::{FTQ_GRID, PolicyTargets, Variant, greedy};
 #[cfg(test)]

@@ -509,6 +509,43 @@ fn a_lagrangian_first_step_mixes_the_two_prices_that_bracket_the_budget() {
 }
 
 #[test]
+fn a_lagrangian_first_step_reads_its_table_where_it_has_one() {
+    // The bandit above, with a table of one row per action at its state
+    // whose targets say a1 costs 0.125 at price 1.5 (its Q-functions say
+    // 0.25): the hull's points are (0, 0), (0.125, 0.6) and (0.5, 0.9), so
+    // β = 0.125 plays a1 alone where the trees' points mix a0 and a1.
+    let states = [1.0, 1.0, 1.0, 1.0];
+    let actions = [0, 1, 2, 3];
+    let mut table = crate::policy::StartTable::new(&states, 1, &actions, 4, crate::params::StartNeighbours::Rows(3));
+    let arms = [(0.0, 0.0), (0.6, 0.25), (0.9, 0.5), (0.1, 0.125)];
+    for price in 0..3 {
+        let mut t: Vec<f64> = arms.iter().flat_map(|&(r, c)| [r, c]).collect();
+        if price == 1 {
+            t[3] = 0.125;
+        }
+        table.push_price(&actions, &t);
+    }
+    let p = bandit_lagrange().with_start(table).expect("fits");
+    let d = p.act(&[1.0], 0.125, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    assert_eq!(d.probabilities, vec![0.0, 1.0, 0.0, 0.0], "{d:?}");
+    assert!(
+        (d.expected_reward - 0.6).abs() < 1e-6 && (d.expected_cost - 0.125).abs() < 1e-6,
+        "{d:?}"
+    );
+    // A later step, and a zero budget, read the Q-functions as before.
+    let later = p
+        .decide(&[1.0], 0.125, Some(VariantId::new(1)), Mode::Fitted, &mut Rng::new(0))
+        .expect("acts");
+    assert!((later.expected_cost - 0.25).abs() < 1e-6, "{later:?}");
+    let zero = p.act(&[1.0], 0.0, Mode::Fitted, &mut Rng::new(0)).expect("acts");
+    assert_eq!(zero.probabilities, vec![1.0, 0.0, 0.0, 0.0]);
+    // Only a Lagrangian model takes a table, and one that fits it.
+    let wrong = crate::policy::StartTable::new(&states, 1, &actions, 4, crate::params::StartNeighbours::Auto);
+    let e = bandit_lagrange().with_start(wrong).expect_err("no prices' targets");
+    assert!(e.contains("action 0"), "{e}");
+}
+
+#[test]
 fn a_lagrangian_episode_follows_its_price_and_a_zero_budget_plays_free_actions() {
     let p = bandit_lagrange();
     let mut rng = Rng::new(0);
