@@ -104,8 +104,9 @@ pub struct ExperimentArgs {
     /// never have them. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,
-    /// Suite: first-step neighbours for `lagrange` and `ftq`, as `bftq
-    /// train --start-neighbours`. [default: 0, the trees]
+    /// Suite: first-step neighbours for `lagrange`, as `bftq train
+    /// --start-neighbours` (`ftq` plays the prices alone, from their
+    /// trees). [default: 0, the trees]
     #[arg(long)]
     pub start_neighbours: Option<crate::params::StartNeighbours>,
     /// World JSON for fig6; default: the built-in 5x5 world.

@@ -56,8 +56,9 @@ pub struct SuiteConfig {
     /// the BFTQ methods never have them.
     #[serde(default)]
     pub lagrange_leaf_trends: bool,
-    /// First-step neighbours for `lagrange` and `ftq` (`bftq train
-    /// --start-neighbours`); 0 (left out when written): the trees.
+    /// First-step neighbours for `lagrange` (`bftq train
+    /// --start-neighbours`; `ftq` picks its prices by their trees); 0 (left
+    /// out when written): the trees.
     #[serde(default, skip_serializing_if = "StartNeighbours::is_off")]
     pub lagrange_start_neighbours: StartNeighbours,
     /// The LP optimum's settings (its seed is the suite's).

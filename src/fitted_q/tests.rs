@@ -530,6 +530,20 @@ fn the_first_steps_neighbours_average_the_last_targets_of_the_rows_nearest_to_it
         table.actions[0].targets,
         vec![vec![4.0, 0.0, 6.0, 0.0, 8.0, 0.0, 10.0, 0.0, 12.0, 0.0, 14.0, 0.0]]
     );
+    // Cross-fitted (rows alternate folds: x = 0, 2, 4 and 1, 3, 5, one
+    // leaf each, means 5 and 7 after iteration 1): each fold's rows are
+    // valued by the other fold's Q at x = 5, so the last targets are
+    // 2x + 1 + 3.5 for even x and 2x + 1 + 2.5 for odd x.
+    let mut crossed = two_lagrange_params(4, true, false);
+    crossed.start_neighbours = crate::params::StartNeighbours::Rows(1);
+    let crossed = policy_of(&batch, crossed);
+    let t = &crossed.start_table().expect("a table").actions[0].targets;
+    assert_eq!(
+        t,
+        &vec![vec![4.5, 0.0, 5.5, 0.0, 8.5, 0.0, 9.5, 0.0, 12.5, 0.0, 13.5, 0.0]]
+    );
+    let d = crossed.act(&[5.0], 1.0, Mode::Fitted, &mut Rng::new(1)).expect("acts");
+    assert_eq!(d.expected_reward, 13.5);
     let mut rng = Rng::new(1);
     for (x, want) in [(0.0, 5.0), (4.6, 13.0)] {
         let d = policy.act(&[x], 1.0, Mode::Fitted, &mut rng).expect("acts");

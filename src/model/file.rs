@@ -385,10 +385,11 @@ impl Model {
         let d = p.state_dim();
         let agrees = match p.start_table() {
             None => params.start_neighbours.is_off(),
-            Some(t) => t
-                .actions
-                .iter()
-                .all(|r| r.neighbours == params.start_neighbours.rows(r.states.len() / d)),
+            Some(t) => t.actions.iter().all(|r| match params.start_neighbours {
+                // `auto` counted the batch's rows, which the file does not keep.
+                crate::params::StartNeighbours::Auto => r.neighbours <= r.states.len() / d,
+                k => r.neighbours == k.rows(r.states.len() / d),
+            }),
         };
         if !agrees {
             return Err(format!(

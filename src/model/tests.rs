@@ -495,19 +495,19 @@ fn first_step_neighbours_make_a_format_6_file_and_come_back_whole() {
         let mut p = TrainParams {
             algo: crate::params::Algorithm::Lagrange,
             lambdas: vec![0.0, 2.0],
-            start_neighbours: crate::params::StartNeighbours::Rows(7),
+            start_neighbours: crate::params::StartNeighbours::Rows(2),
             ..TrainParams::default()
         };
         p.regressor.leaf_trends = trends;
         let m = model_of(p);
         let table = m.policy.start_table().expect("a table");
-        // Seven rows of each action, or all it has (this batch's are few).
+        // Two rows of each action (of its three).
         let d = m.policy.state_dim();
         assert!(
             table
                 .actions
                 .iter()
-                .all(|r| r.neighbours == (r.states.len() / d).min(7)),
+                .all(|r| (r.neighbours, r.states.len() / d) == (2, 3)),
             "{:?}",
             table
                 .actions
@@ -526,9 +526,9 @@ fn first_step_neighbours_make_a_format_6_file_and_come_back_whole() {
         assert_ne!(model_of(plain).fingerprint().expect("fp"), m.fingerprint().expect("fp"));
         // The settings must say the model has the table, with its neighbours.
         let mut unsaid = m.clone();
-        unsaid.info.params.start_neighbours = crate::params::StartNeighbours::Rows(2);
+        unsaid.info.params.start_neighbours = crate::params::StartNeighbours::Rows(1);
         let e = Model::from_bytes(&unsaid.to_bytes().expect("encodes"), "m").expect_err("refused");
-        assert!(e.to_string().contains("disagree with start_neighbours 2"), "{e}");
+        assert!(e.to_string().contains("disagree with start_neighbours 1"), "{e}");
         // Format 6 read as format 4 or 5: the table is left over or misread.
         let mut older = bytes.clone();
         older[8] = if trends { 5 } else { 4 };
@@ -536,6 +536,27 @@ fn first_step_neighbours_make_a_format_6_file_and_come_back_whole() {
         let sum = fnv1a64(&older[20..body]);
         older[body..].copy_from_slice(&sum.to_le_bytes());
         assert!(Model::from_bytes(&older, "m").is_err());
+    }
+    // In a record or a config: "auto", a number, 0 for none (left out).
+    for (json, want) in [
+        (r#"{"start_neighbours": "auto"}"#, crate::params::StartNeighbours::Auto),
+        (r#"{"start_neighbours": 12}"#, crate::params::StartNeighbours::Rows(12)),
+        (r#"{"start_neighbours": 0}"#, crate::params::StartNeighbours::Off),
+    ] {
+        let p: TrainParams = serde_json::from_str(json).expect("reads");
+        assert_eq!(p.start_neighbours, want, "{json}");
+        let back = serde_json::to_string(&p).expect("writes");
+        assert_eq!(
+            back.contains("start_neighbours"),
+            want != crate::params::StartNeighbours::Off,
+            "{back}"
+        );
+        let again: TrainParams = serde_json::from_str(&back).expect("reads");
+        assert_eq!(again.start_neighbours, want);
+    }
+    for bad in [r#""many""#, "-1", "7.5", "null"] {
+        let e = serde_json::from_str::<TrainParams>(&format!(r#"{{"start_neighbours": {bad}}}"#)).expect_err("refused");
+        assert!(e.to_string().contains(r#""auto" or a whole number"#), "{bad}: {e}");
     }
     // Only a Lagrangian model has one.
     let p = TrainParams {

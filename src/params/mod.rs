@@ -209,22 +209,37 @@ impl Serialize for StartNeighbours {
 
 impl<'de> Deserialize<'de> for StartNeighbours {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Repr {
-            Count(u64),
-            Word(String),
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = StartNeighbours;
+
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "\"auto\" or a whole number of rows >= 0")
+            }
+
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<StartNeighbours, E> {
+                match usize::try_from(v) {
+                    Ok(0) => Ok(StartNeighbours::Off),
+                    Ok(k) => Ok(StartNeighbours::Rows(k)),
+                    Err(_) => Err(E::invalid_value(serde::de::Unexpected::Unsigned(v), &self)),
+                }
+            }
+
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<StartNeighbours, E> {
+                match u64::try_from(v) {
+                    Ok(u) => self.visit_u64(u),
+                    Err(_) => Err(E::invalid_value(serde::de::Unexpected::Signed(v), &self)),
+                }
+            }
+
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<StartNeighbours, E> {
+                match v {
+                    "auto" => Ok(StartNeighbours::Auto),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
         }
-        match Repr::deserialize(d)? {
-            Repr::Count(0) => Ok(StartNeighbours::Off),
-            Repr::Count(k) => Ok(StartNeighbours::Rows(
-                usize::try_from(k).map_err(serde::de::Error::custom)?,
-            )),
-            Repr::Word(w) if w == "auto" => Ok(StartNeighbours::Auto),
-            Repr::Word(w) => Err(serde::de::Error::custom(format!(
-                "start_neighbours: `auto` or a number of rows, found `{w}`"
-            ))),
-        }
+        d.deserialize_any(Visitor)
     }
 }
 

@@ -94,25 +94,30 @@ impl BudgetedPolicy {
         // one, else from the leaves' trends where they have them: a leaf's
         // mean is the value at the centre of its rows, and an episode often
         // starts at the edge of the states (docs/quality.md).
-        let mut greedy: Vec<(usize, f64, f64)> = (0..prices.len())
+        let means: Vec<(usize, f64, f64)> = (0..prices.len())
             .map(|k| {
                 let (a, q_r, q_c, _) = greedy_of(k);
-                if self.start.is_some() || !prices[k].q.has_trends() {
-                    return (a, q_r, q_c);
-                }
-                let mut block = Vec::new();
-                prices[k].q.predict_trends(state, &self.grid, &mut block);
-                (a, block[2 * a], block[2 * a + 1])
+                (a, q_r, q_c)
             })
             .collect();
-        if let Some(table) = &self.start {
-            let actions: Vec<usize> = greedy.iter().map(|g| g.0).collect();
-            for (g, near) in greedy.iter_mut().zip(table.estimates(state, &actions)) {
-                if let Some((q_r, q_c)) = near {
-                    (g.1, g.2) = (q_r, q_c);
+        let near = match &self.start {
+            Some(table) => table.estimates(state, &means.iter().map(|g| g.0).collect::<Vec<_>>()),
+            None => vec![None; prices.len()],
+        };
+        let greedy: Vec<(usize, f64, f64)> = means
+            .iter()
+            .zip(near)
+            .enumerate()
+            .map(|(k, (&(a, q_r, q_c), near))| match near {
+                Some((q_r, q_c)) => (a, q_r, q_c),
+                None if prices[k].q.has_trends() => {
+                    let mut block = Vec::new();
+                    prices[k].q.predict_trends(state, &self.grid, &mut block);
+                    (a, block[2 * a], block[2 * a + 1])
                 }
-            }
-        }
+                None => (a, q_r, q_c),
+            })
+            .collect();
         let mut points: Vec<Point> = greedy
             .iter()
             .enumerate()

@@ -18,7 +18,9 @@ use serde::{Deserialize, Serialize};
 use crate::params::StartNeighbours;
 
 /// Rows a model keeps for its first step at most: a larger batch keeps
-/// every `⌈n / MAX_START_ROWS⌉`-th row.
+/// every `⌈n / MAX_START_ROWS⌉`-th row of each action (counted in the
+/// action's own rows, so that no order of the batch's actions leaves one
+/// without rows).
 pub const MAX_START_ROWS: usize = 1 << 17;
 
 /// The rows an episode's first step reads its estimates from.
@@ -45,7 +47,7 @@ pub struct StartRows {
 impl StartTable {
     /// The table of a batch's states (`n x d`) and actions, with no price
     /// yet ([`StartTable::push_price`] adds each); each action averages
-    /// `neighbours.rows` of its kept rows.
+    /// `neighbours.rows` of its batch rows, at most the rows it keeps.
     pub fn new(states: &[f64], d: usize, actions: &[usize], n_actions: usize, neighbours: StartNeighbours) -> Self {
         let n = actions.len();
         let scale: Vec<f64> = (0..d)
@@ -63,13 +65,15 @@ impl StartTable {
                 targets: Vec::new(),
             })
             .collect();
-        for i in kept_rows(n) {
+        for i in kept_rows(actions, n_actions) {
             rows[actions[i]]
                 .states
                 .extend((0..d).map(|j| (states[i * d + j] / scale[j]) as f32));
         }
-        for r in &mut rows {
-            r.neighbours = neighbours.rows(r.states.len() / d.max(1));
+        let mut count = vec![0; n_actions];
+        actions.iter().for_each(|&a| count[a] += 1);
+        for (r, &n_a) in rows.iter_mut().zip(&count) {
+            r.neighbours = neighbours.rows(n_a).min(r.states.len() / d.max(1));
         }
         StartTable { scale, actions: rows }
     }
@@ -81,7 +85,7 @@ impl StartTable {
             r.targets
                 .push(Vec::with_capacity(r.states.len() / self.scale.len().max(1) * 2));
         }
-        for i in kept_rows(actions.len()) {
+        for i in kept_rows(actions, self.actions.len()) {
             let t = self.actions[actions[i]].targets.last_mut().expect("pushed above");
             t.extend([targets[2 * i] as f32, targets[2 * i + 1] as f32]);
         }
@@ -90,7 +94,7 @@ impl StartTable {
     /// Shapes and values: `d` state values, `n_actions` actions, `n_prices`
     /// prices' targets for every row, all finite.
     pub fn validate(&self, d: usize, n_actions: usize, n_prices: usize) -> Result<(), String> {
-        if self.scale.len() != d || self.scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        if d == 0 || self.scale.len() != d || self.scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err("the first step's scales do not fit the states".into());
         }
         if self.actions.len() != n_actions {
@@ -151,9 +155,15 @@ impl StartTable {
     }
 }
 
-/// The batch rows a table keeps: every one, or every `⌈n / MAX_START_ROWS⌉`-th.
-fn kept_rows(n: usize) -> std::iter::StepBy<std::ops::Range<usize>> {
-    (0..n).step_by(n.div_ceil(MAX_START_ROWS).max(1))
+/// The batch rows a table keeps, in batch order: every one, or of each
+/// action every `⌈n / MAX_START_ROWS⌉`-th of its rows.
+fn kept_rows(actions: &[usize], n_actions: usize) -> impl Iterator<Item = usize> + '_ {
+    let stride = actions.len().div_ceil(MAX_START_ROWS).max(1);
+    let mut seen = vec![0usize; n_actions];
+    actions.iter().enumerate().filter_map(move |(i, &a)| {
+        seen[a] += 1;
+        (seen[a] - 1).is_multiple_of(stride).then_some(i)
+    })
 }
 
 /// The `k` rows of `states` (`d` values each) nearest to `x`, in row order.
@@ -250,12 +260,31 @@ mod tests {
 
     #[test]
     fn a_large_batch_keeps_every_other_row_past_the_cap() {
-        assert_eq!(kept_rows(MAX_START_ROWS).count(), MAX_START_ROWS);
-        let kept: Vec<usize> = kept_rows(MAX_START_ROWS + 1).collect();
-        assert_eq!(
-            (kept.len(), kept[1], kept[kept.len() - 1]),
-            (MAX_START_ROWS / 2 + 1, 2, MAX_START_ROWS)
-        );
+        let alike = vec![0; MAX_START_ROWS];
+        assert_eq!(kept_rows(&alike, 1).count(), MAX_START_ROWS);
+        // One row more: every other row of each action, counted in its own
+        // rows, so that actions alternating in the batch both keep rows.
+        let alternating: Vec<usize> = (0..=MAX_START_ROWS).map(|i| i % 2).collect();
+        let kept: Vec<usize> = kept_rows(&alternating, 2).collect();
+        assert_eq!(&kept[..4], &[0, 1, 4, 5]);
+        assert_eq!(kept.len(), MAX_START_ROWS / 2 + 1);
+        // A table of it: its states and each price's targets stay aligned.
+        let states: Vec<f64> = (0..alternating.len()).map(|i| i as f64).collect();
+        let targets: Vec<f64> = (0..alternating.len()).flat_map(|i| [i as f64, 0.5]).collect();
+        let mut t = StartTable::new(&states, 1, &alternating, 2, StartNeighbours::Auto);
+        t.push_price(&alternating, &targets);
+        for r in &t.actions {
+            let back: Vec<f32> = r
+                .states
+                .iter()
+                .map(|&x| (f64::from(x) * t.scale[0]).round() as f32)
+                .collect();
+            let rewards: Vec<f32> = r.targets[0].iter().step_by(2).copied().collect();
+            assert_eq!(back, rewards);
+        }
+        // `auto` counts each action's batch rows (65,537 and 65,536: 56 at
+        // 10 · (n / 5000)^(2/3)), within the rows it keeps.
+        assert_eq!([t.actions[0].neighbours, t.actions[1].neighbours], [56, 56]);
         // A constant state value scales by 1.
         let t = StartTable::new(&[3.0, 3.0], 1, &[0, 0], 1, StartNeighbours::Rows(1));
         assert_eq!(t.scale, vec![1.0]);
