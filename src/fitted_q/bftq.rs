@@ -142,23 +142,20 @@ fn bellman_targets(
 ) {
     let k = solve.grid.len();
     let k2 = k * 2;
-    let additions: Vec<f64> = q_select
-        .par_chunks(block)
-        .zip(q_value.par_chunks(block))
-        .map_init(
+    let mut additions = vec![0.0; live.len() * k2];
+    additions
+        .par_chunks_mut(k2)
+        .zip(q_select.par_chunks(block).zip(q_value.par_chunks(block)))
+        .for_each_init(
             || (Vec::new(), Hull::default()),
-            |(points, hull), (select, value)| {
-                let mut add = vec![0.0; k2];
+            |(points, hull), (add, (select, value))| {
                 solve.each(select, points, hull, |j, action, at, p| {
                     let i = (action * k + at) * 2;
                     add[j * 2] += gamma * p * value[i];
                     add[j * 2 + 1] += gamma_c * p * value[i + 1];
                 });
-                add
             },
-        )
-        .flatten()
-        .collect();
+        );
     for (j, &i) in live.iter().enumerate() {
         let dst = &mut targets[i * k2..(i + 1) * k2];
         dst.iter_mut()
