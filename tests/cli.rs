@@ -1056,6 +1056,25 @@ fn a_lagrangian_model_through_train_inspect_and_act() {
     let defaults = serde_json::json!([0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0, 100.0]);
     assert_eq!(info["lambdas"], defaults, "{info}");
     assert_eq!(info["training"]["params"]["cross_fit"], true, "the default: {info}");
+    assert_eq!(
+        info["training"]["params"]["start_neighbours"], "auto",
+        "the default: {info}"
+    );
+    let start = |info: &Value| {
+        info["parts"]
+            .as_array()
+            .expect("parts")
+            .iter()
+            .find(|p| p["part"] == "start")
+            .cloned()
+    };
+    // Two rows of each action: one neighbour each (`auto`'s 2/3 power of
+    // the rows, at least 1).
+    let table = start(&info).expect("a start part");
+    assert_eq!(
+        (table["neighbours"].clone(), table["rows"].as_u64()),
+        (serde_json::json!([1, 1, 1, 1]), Some(8))
+    );
     assert_eq!(info["free_actions"], serde_json::json!([true, false, false, false]));
     // Greedy: a2 up to λ = 1, a1 at λ = 2 (0.1 against a2's −0.1), a0 from
     // 3 on. β = 0.125 mixes a0 and a1 half and half: reward 0.3.
@@ -1102,4 +1121,19 @@ fn a_lagrangian_model_through_train_inspect_and_act() {
         let err = fails(&args);
         assert!(err.contains(field), "{extra:?}: {err}");
     }
+    // `--start-neighbours 0`: the trees' estimates, no table, the same
+    // decision (this batch's leaves hold single actions' exact values).
+    let trees = train_exact(
+        dir.path(),
+        BANDIT,
+        "1",
+        &["--algo", "lagrange", "--start-neighbours", "0"],
+    );
+    let info: Value = serde_json::from_str(&ok(&["inspect", "--model", &trees])).unwrap();
+    assert!(
+        start(&info).is_none() && info["training"]["params"].get("start_neighbours").is_none(),
+        "{info}"
+    );
+    let d = act(&trees, "1", 0.125, "fitted");
+    assert!((num(&d, "expected_reward") - 0.3).abs() < 1e-6, "{d}");
 }

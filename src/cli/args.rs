@@ -253,7 +253,8 @@ pub struct TrainArgs {
     /// instead of the trees' leaves, whose mean at the edge of the states
     /// is that of rows on one side of it (docs/quality.md). `auto`: 10
     /// rows at 5,000 rows of an action, as their 2/3 power. Config key
-    /// `start_neighbours`; 0 for the trees. [default: 0]
+    /// `start_neighbours`; 0 for the trees. [default: auto with --algo
+    /// lagrange]
     #[arg(long)]
     pub start_neighbours: Option<crate::params::StartNeighbours>,
     /// BFTQ: read every Q_c as the trees' mean plus this many times their

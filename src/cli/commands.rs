@@ -79,9 +79,11 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         lambdas,
         seed
     );
-    // A Lagrangian model's defaults: the price grid, and cross-fitted
-    // targets (its prices are chosen by their own cost estimates at the
-    // first step, which plain targets make optimistic).
+    // A Lagrangian model's defaults: the price grid, cross-fitted targets
+    // (its prices are chosen by their own cost estimates at the first
+    // step, which plain targets make optimistic), and those estimates read
+    // off the batch rows nearest to the start (the trees' leaves there
+    // average rows on one side of it: docs/quality.md).
     let unset = |flag: bool, key: &str| !flag && !config_keys.iter().any(|k| k == key);
     if p.algo == Algorithm::Lagrange {
         if unset(a.lambdas.is_some(), "lambdas") {
@@ -89,6 +91,9 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         }
         if unset(a.cross_fit.is_some(), "cross_fit") {
             p.cross_fit = true;
+        }
+        if unset(a.start_neighbours.is_some(), "start_neighbours") {
+            p.start_neighbours = crate::params::StartNeighbours::Auto;
         }
     }
     if let Some(v) = a.regressor {

@@ -106,7 +106,7 @@ pub struct ExperimentArgs {
     pub leaf_trends: Option<bool>,
     /// Suite: first-step neighbours for `lagrange`, as `bftq train
     /// --start-neighbours` (`ftq` plays the prices alone, from their
-    /// trees). [default: 0, the trees]
+    /// trees); 0 for the trees. [default: auto]
     #[arg(long)]
     pub start_neighbours: Option<crate::params::StartNeighbours>,
     /// World JSON for fig6; default: the built-in 5x5 world.

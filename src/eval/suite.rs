@@ -57,8 +57,9 @@ pub struct SuiteConfig {
     #[serde(default)]
     pub lagrange_leaf_trends: bool,
     /// First-step neighbours for `lagrange` (`bftq train
-    /// --start-neighbours`; `ftq` picks its prices by their trees); 0 (left
-    /// out when written): the trees.
+    /// --start-neighbours`; `ftq` picks its prices by their trees): `auto`,
+    /// as `bftq train --algo lagrange`; 0 (left out when written, and what
+    /// a record without the key ran): the trees.
     #[serde(default, skip_serializing_if = "StartNeighbours::is_off")]
     pub lagrange_start_neighbours: StartNeighbours,
     /// The LP optimum's settings (its seed is the suite's).
@@ -83,7 +84,7 @@ impl Default for SuiteConfig {
             train: TrainParams::default(),
             lagrange_cross_fit: true,
             lagrange_leaf_trends: false,
-            lagrange_start_neighbours: StartNeighbours::Off,
+            lagrange_start_neighbours: StartNeighbours::Auto,
             optimum_spacing: 0.25,
             optimum_episodes: 2000,
             seed: 0,

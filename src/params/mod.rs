@@ -97,7 +97,8 @@ pub struct TrainParams {
     /// instead of the trees' leaves, which at the edge of the states average
     /// rows that all lie on one side of it. `auto`: 10 rows at 5,000 rows
     /// of the action, growing as the rows' 2/3 power (the rate of a
-    /// nearest-neighbour mean's error on 2-D states). 0 (the default): the
+    /// nearest-neighbour mean's error on 2-D states; what `bftq train
+    /// --algo lagrange` sets unless told). 0 (this struct's default): the
     /// trees. Left out of the record when 0.
     #[serde(skip_serializing_if = "StartNeighbours::is_off")]
     pub start_neighbours: StartNeighbours,
