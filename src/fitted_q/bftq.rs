@@ -180,27 +180,28 @@ fn fit_policy(
     let d = batch.state_dim;
     let (mut q_states, mut scratch) = (Vec::new(), QScratch::default());
     let width = PolicyTargets::width(n_actions);
-    let mut targets = Vec::with_capacity(batch.len() * grid.len() * width);
+    let per_state = grid.len() * width;
+    let mut targets = vec![0.0; batch.len() * per_state];
     // A chunk of states at a time: their Q-values are all this holds at once.
-    for states in batch.states.chunks(super::iterate::chunk_size(CHUNK_STATES) * d) {
+    let chunk = super::iterate::chunk_size(CHUNK_STATES);
+    for (states, out) in batch
+        .states
+        .chunks(chunk * d)
+        .zip(targets.chunks_mut(chunk * per_state))
+    {
         q.predict(states, d, grid, &mut q_states, &mut scratch);
-        let chunk: Vec<f64> = q_states
-            .par_chunks(q.block_len(grid.len()))
-            .map_init(
+        out.par_chunks_mut(per_state)
+            .zip(q_states.par_chunks(q.block_len(grid.len())))
+            .for_each_init(
                 || (Vec::new(), Hull::default()),
-                |(points, hull), q_block| {
-                    let mut out = vec![0.0; grid.len() * width];
+                |(points, hull), (out, q_block)| {
                     solve.each(q_block, points, hull, |j, action, at, prob| {
                         let row = &mut out[j * width..(j + 1) * width];
                         row[action] += prob;
                         row[n_actions + action] += prob * grid[at];
                     });
-                    out
                 },
-            )
-            .flatten()
-            .collect();
-        targets.extend_from_slice(&chunk);
+            );
     }
     let seed = fit_seed(p.seed, usize::MAX >> 44, 0);
     BudgetModel::fit(

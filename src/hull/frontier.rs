@@ -99,8 +99,8 @@ impl Hull {
         // The order is total on a state's points (no two share an action
         // and a budget), so any sort gives the same permutation; the
         // stable one merges the runs that each action's points, rising
-        // with the budget, mostly already are (0.4-0.8x the time of the
-        // unstable sort on a trained model's next states).
+        // with the budget, mostly already are (training's hull+SOLVE in
+        // 0.6-0.7x the time: docs/performance.md).
         points.sort_by(by_cost_then_reward);
         self.points.clear();
         let mut best_r = f64::NEG_INFINITY;
