@@ -1136,4 +1136,28 @@ fn a_lagrangian_model_through_train_inspect_and_act() {
     );
     let d = act(&trees, "1", 0.125, "fitted");
     assert!((num(&d, "expected_reward") - 0.3).abs() < 1e-6, "{d}");
+    // A config that says 0 keeps the trees too; one that is silent on it
+    // gets the default.
+    for (config, table) in [
+        (r#"{"start_neighbours": 0}"#, false),
+        (r#"{"regressor": {"trees": 3}}"#, true),
+    ] {
+        let c = write(dir.path(), "config.json", config);
+        let m = dir.path().join("config.bftq");
+        let m = m.to_str().unwrap();
+        ok(&[
+            "train",
+            "--data",
+            data,
+            "--out",
+            m,
+            "--algo",
+            "lagrange",
+            "--config",
+            c.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let info: Value = serde_json::from_str(&ok(&["inspect", "--model", m])).unwrap();
+        assert_eq!(start(&info).is_some(), table, "{config}: {info}");
+    }
 }

@@ -239,10 +239,11 @@ pub struct TrainArgs {
     #[arg(long)]
     pub cross_fit: Option<bool>,
     /// Lagrangian model: the Q-functions' leaves also keep their rows'
-    /// linear trend, read for the values of states (the first step's
-    /// estimates, the Bellman targets' next states; greedy choices read
-    /// the means): a leaf's mean is the value at its rows' centre, not at
-    /// the edge of the states where episodes often start (docs/quality.md). Config key
+    /// linear trend, read for the values of states (the Bellman targets'
+    /// next states, and with --start-neighbours 0 the first step's
+    /// estimates; greedy choices read the means): a leaf's mean is the
+    /// value at its rows' centre, not at the edge of the states where
+    /// episodes often start (docs/quality.md). Config key
     /// `regressor.leaf_trends`. [default: false]
     #[arg(long)]
     pub leaf_trends: Option<bool>,

@@ -142,6 +142,7 @@ fn bellman_targets(
 ) {
     let k = solve.grid.len();
     let k2 = k * 2;
+    debug_assert!(q_select.len() == live.len() * block && q_value.len() == live.len() * block);
     let mut additions = vec![0.0; live.len() * k2];
     additions
         .par_chunks_mut(k2)

@@ -96,10 +96,10 @@ impl Hull {
 
     /// Like [`Hull::build`], reusing this hull's allocation.
     pub fn rebuild(&mut self, points: &mut [Point]) {
-        // The order is total on a state's points (no two share an action
-        // and a budget), so any sort gives the same permutation; the
-        // stable one merges the runs that each action's points, rising
-        // with the budget, mostly already are (training's hull+SOLVE in
+        // The order (`total_cmp` on the costs, rewards and budgets, then the
+        // action) is total: only bit-identical points compare equal, so any
+        // sort gives the same sequence; the stable one merges the runs that
+        // each action's points, rising with the budget, mostly already are (training's hull+SOLVE in
         // 0.6-0.7x the time: docs/performance.md).
         points.sort_by(by_cost_then_reward);
         self.points.clear();

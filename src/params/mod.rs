@@ -313,7 +313,7 @@ impl TrainParams {
         if self.regressor.leaf_trends && self.algo != Algorithm::Lagrange {
             return Err(ParamsError::new(
                 "leaf_trends",
-                "false unless the algorithm is lagrange (its first step reads them)",
+                "false unless the algorithm is lagrange (its targets read them)",
                 true,
             ));
         }
