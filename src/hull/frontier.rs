@@ -99,8 +99,8 @@ impl Hull {
         // The order (`total_cmp` on the costs, rewards and budgets, then the
         // action) is total: only bit-identical points compare equal, so any
         // sort gives the same sequence; the stable one merges the runs that
-        // each action's points, rising with the budget, mostly already are (training's hull+SOLVE in
-        // 0.6-0.7x the time: docs/performance.md).
+        // each action's points, rising with the budget, mostly already are
+        // (training's hull+SOLVE in 0.6-0.7x the time: docs/performance.md).
         points.sort_by(by_cost_then_reward);
         self.points.clear();
         let mut best_r = f64::NEG_INFINITY;
