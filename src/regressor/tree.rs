@@ -101,6 +101,8 @@ struct Scratch {
     hi: Vec<f64>,
     order: Vec<(f64, u32)>,
     features: Vec<usize>,
+    /// The positions of a candidate's rows going left.
+    going: Vec<u32>,
 }
 
 impl Tree {
@@ -508,6 +510,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
                 hi: vec![0.0; d],
                 order: Vec::with_capacity(rows.len()),
                 features: (0..d).collect(),
+                going: Vec::new(),
             },
             rows,
         }
@@ -767,13 +770,21 @@ fn best_random<L: Layout>(
     s.left.resize(k * m, 0.0);
     s.n_left.clear();
     s.n_left.resize(k, 0);
-    for i in range.clone() {
-        let x = rows.x(i);
-        for (c, &(f, t)) in s.candidates.iter().enumerate() {
-            if x[f] <= t {
-                s.n_left[c] += 1;
-                rows.add_y(i, &mut s.left[c * m..(c + 1) * m]);
-            }
+    // Per candidate, the positions of the rows going left (written
+    // whatever the side, kept by counting only the left ones: no branch on
+    // the side to mispredict), then their targets added in row order, as a
+    // row-by-row pass would add them.
+    s.going.resize(range.len(), 0);
+    for (c, &(f, t)) in s.candidates.iter().enumerate() {
+        let mut nl = 0;
+        for i in range.clone() {
+            s.going[nl] = i as u32;
+            nl += usize::from(rows.x(i)[f] <= t);
+        }
+        s.n_left[c] = nl;
+        let left = &mut s.left[c * m..(c + 1) * m];
+        for &i in &s.going[..nl] {
+            rows.add_y(i as usize, left);
         }
     }
     let n = range.len();
@@ -801,10 +812,11 @@ fn best_random<L: Layout>(
 fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, threshold: f64) -> usize {
     let mut mid = range.start;
     for i in range {
-        if rows.x(i)[feature] <= threshold {
-            rows.swap(i, mid);
-            mid += 1;
-        }
+        // A left row swaps with the first right one; a right row swaps with
+        // itself (no branch on the side to mispredict, the same order).
+        let left = rows.x(i)[feature] <= threshold;
+        rows.swap(i, if left { mid } else { i });
+        mid += usize::from(left);
     }
     mid
 }
