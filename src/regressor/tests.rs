@@ -571,3 +571,58 @@ fn trees_grown_on_a_sample_hold_every_rows_means() {
     let e = too_few.check().expect_err("refused");
     assert!(e.to_string().contains("growth_rows_per_leaf"), "{e}");
 }
+
+#[test]
+fn a_split_over_several_gathers_sums_every_row_once_in_row_order() {
+    // 10,000 rows (more than two gathers of the split scores) in random
+    // order, two state values, two outputs that follow the first; one extra
+    // tree of two leaves: it splits on the first value, its left leaf is
+    // the sum of its rows' targets in row order over their count and its
+    // right leaf the total less that sum, to the bit.
+    let n = 10_000;
+    let mut rng = Rng::new(7);
+    let x: Vec<f64> = (0..2 * n).map(|_| rng.uniform()).collect();
+    let y: Vec<f64> = (0..n)
+        .flat_map(|i| [3.0 * x[2 * i] + 0.1 * x[2 * i + 1], (7.0 * x[2 * i]).sin()])
+        .collect();
+    let f = capped(RegressorKind::ExtraTrees, 1, 5, 2).fit(Rows::new(&x, 2), Rows::new(&y, 2), 3);
+    assert_eq!(leaves(&f), vec![2]);
+    let p = predict(&f, &x);
+    let first = [p[0], p[1]];
+    let side: Vec<bool> = (0..n).map(|i| [p[2 * i], p[2 * i + 1]] == first).collect();
+    let separated = |j: usize, left: bool| {
+        let top = (0..n)
+            .filter(|&i| side[i] == left)
+            .map(|i| x[2 * i + j])
+            .fold(f64::MIN, f64::max);
+        let bottom = (0..n)
+            .filter(|&i| side[i] != left)
+            .map(|i| x[2 * i + j])
+            .fold(f64::MAX, f64::min);
+        top < bottom
+    };
+    // The side of row 0 is left or right: find which by the separation.
+    let (j, first_is_left) = [(0, true), (0, false), (1, true), (1, false)]
+        .into_iter()
+        .find(|&(j, l)| separated(j, l))
+        .expect("one state value separates the leaves");
+    // The targets follow the first state value; the second is noise.
+    assert_eq!(j, 0);
+    let is_left = |i: usize| side[i] == first_is_left;
+    let n_left = (0..n).filter(|&i| is_left(i)).count();
+    assert!(n_left >= 5 && n - n_left >= 5, "{n_left} rows left");
+    for o in 0..2 {
+        let total = (0..n).fold(0.0, |s, i| s + y[2 * i + o]);
+        let left = (0..n).filter(|&i| is_left(i)).fold(0.0, |s, i| s + y[2 * i + o]);
+        let want_left = (left * (1.0 / n_left as f64)) as f32;
+        let want_right = ((total - left) * (1.0 / (n - n_left) as f64)) as f32;
+        let at = |l: bool| {
+            (0..n)
+                .find(|&i| is_left(i) == l)
+                .map(|i| p[2 * i + o])
+                .expect("rows on both sides")
+        };
+        assert_eq!(at(true), f64::from(want_left), "output {o}, left leaf (split on {j})");
+        assert_eq!(at(false), f64::from(want_right), "output {o}, right leaf");
+    }
+}

@@ -101,7 +101,8 @@ struct Scratch {
     hi: Vec<f64>,
     order: Vec<(f64, u32)>,
     features: Vec<usize>,
-    /// The positions of a candidate's rows going left.
+    /// The positions of a candidate's rows going left, of at most
+    /// [`GATHER`] rows at a time.
     going: Vec<u32>,
 }
 
@@ -727,6 +728,9 @@ fn best_exact<L: Layout>(
     best
 }
 
+/// Rows whose sides a split score finds before adding their targets.
+const GATHER: usize = 4096;
+
 /// Extra-trees: draw the candidate splits (a uniform threshold in the node's
 /// range of a random non-constant feature, one per feature by default), then
 /// score them all in a single pass over the node's rows.
@@ -770,21 +774,27 @@ fn best_random<L: Layout>(
     s.left.resize(k * m, 0.0);
     s.n_left.clear();
     s.n_left.resize(k, 0);
-    // Per candidate, the positions of the rows going left (written
-    // whatever the side, kept by counting only the left ones: no branch on
-    // the side to mispredict), then their targets added in row order, as a
-    // row-by-row pass would add them.
-    s.going.resize(range.len(), 0);
+    // Per candidate, `GATHER` rows at a time: the positions of the rows
+    // going left (written whatever the side, kept by counting only the
+    // left ones: no branch on the side to mispredict), then their targets
+    // added in row order, as a row-by-row pass would add them.
+    s.going.resize(range.len().min(GATHER), 0);
     for (c, &(f, t)) in s.candidates.iter().enumerate() {
-        let mut nl = 0;
-        for i in range.clone() {
-            s.going[nl] = i as u32;
-            nl += usize::from(rows.x(i)[f] <= t);
-        }
-        s.n_left[c] = nl;
-        let left = &mut s.left[c * m..(c + 1) * m];
-        for &i in &s.going[..nl] {
-            rows.add_y(i as usize, left);
+        let mut lo = range.start;
+        while lo < range.end {
+            let hi = (lo + GATHER).min(range.end);
+            let going = &mut s.going[..hi - lo];
+            let mut nl = 0;
+            for i in lo..hi {
+                going[nl] = i as u32;
+                nl += usize::from(rows.x(i)[f] <= t);
+            }
+            s.n_left[c] += nl;
+            let left = &mut s.left[c * m..(c + 1) * m];
+            for &i in &going[..nl] {
+                rows.add_y(i as usize, left);
+            }
+            lo = hi;
         }
     }
     let n = range.len();
@@ -812,8 +822,9 @@ fn best_random<L: Layout>(
 fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, threshold: f64) -> usize {
     let mut mid = range.start;
     for i in range {
-        // A left row swaps with the first right one; a right row swaps with
-        // itself (no branch on the side to mispredict, the same order).
+        // A left row swaps with the first right one, a right row with
+        // itself: the same order, and through indices no branch on the
+        // side to mispredict (a copy still skips a row's swap with itself).
         let left = rows.x(i)[feature] <= threshold;
         rows.swap(i, if left { mid } else { i });
         mid += usize::from(left);
