@@ -4,7 +4,7 @@
 //! unspent (docs/quality.md).
 //!
 //! ```text
-//! cargo run --release --example slack -- results/suite/suite/points.json [--gap 0.03]
+//! cargo run --release --example slack -- results/suite/points.json [--gap 0.03]
 //! ```
 //!
 //! A world's slack at β is β minus the least cost at which its optimum's
@@ -17,34 +17,47 @@ use std::process::ExitCode;
 
 use bftq::eval::{SuiteReport, reward_at_cost};
 
-/// The least cost in `0..=hi` at which `frontier` earns `target`.
+/// The least cost in `0..=hi` at which `frontier` (read as
+/// [`reward_at_cost`] reads it: linear between its points) earns `target`,
+/// `hi` if none does: the first crossing, segment by segment.
 fn least_cost(frontier: &[(f64, f64)], target: f64, hi: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, hi);
-    if reward_at_cost(frontier, lo) >= target {
-        return 0.0;
-    }
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if reward_at_cost(frontier, mid) >= target {
-            hi = mid;
-        } else {
-            lo = mid;
+    let mut xs: Vec<f64> = std::iter::once(0.0)
+        .chain(frontier.iter().map(|p| p.0).filter(|&c| c > 0.0 && c < hi))
+        .chain(std::iter::once(hi))
+        .collect();
+    xs.dedup();
+    for w in xs.windows(2) {
+        let (x0, x1) = (w[0], w[1]);
+        let (r0, r1) = (reward_at_cost(frontier, x0), reward_at_cost(frontier, x1));
+        if r0 >= target {
+            return x0;
+        }
+        if r1 >= target {
+            return x0 + (target - r0) / (r1 - r0) * (x1 - x0);
         }
     }
     hi
 }
 
 fn run() -> Result<(), String> {
-    let mut args = std::env::args().skip(1);
-    let path = args.next().ok_or("usage: slack POINTS.json [--gap 0.03]")?;
+    let mut path = None;
     let mut gap = 0.03;
-    while let Some(flag) = args.next() {
-        let value = args.next().ok_or(format!("{flag} needs a value"))?;
-        match flag.as_str() {
-            "--gap" => gap = value.parse().map_err(|e| format!("--gap {value:?}: {e}"))?,
-            _ => return Err(format!("unknown flag {flag}")),
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--gap" => {
+                let value = args.next().ok_or("--gap needs a value")?;
+                gap = value.parse().map_err(|e| format!("--gap {value:?}: {e}"))?;
+                if !(gap >= 0.0 && f64::is_finite(gap)) {
+                    return Err(format!("--gap must be a number >= 0, found {value}"));
+                }
+            }
+            flag if flag.starts_with("--") => return Err(format!("unknown flag {flag}")),
+            _ if path.is_some() => return Err(format!("one suite file only, found a second: {arg}")),
+            _ => path = Some(arg),
         }
     }
+    let path = path.ok_or("usage: slack POINTS.json [--gap 0.03]")?;
     let text = std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?;
     let report: SuiteReport = serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
     println!(
