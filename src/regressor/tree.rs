@@ -86,23 +86,27 @@ struct Split {
     /// `find_split`), how much the split lowers the node's weighted
     /// squared error.
     gain: f64,
-    /// Output sums of the rows going left.
+    /// Output sums of the rows going left and right: one of them added
+    /// row by row, the other the node's sums less it.
     left: Vec<f64>,
+    right: Vec<f64>,
 }
 
 /// Reusable buffers of one tree's fit.
 struct Scratch {
     /// Candidate splits of the random splitter: (feature, threshold).
     candidates: Vec<(usize, f64)>,
-    /// Their left sums, `candidates x m`, and left counts.
+    /// Their left and right sums, `candidates x m`, and left counts.
     left: Vec<f64>,
+    right: Vec<f64>,
     n_left: Vec<usize>,
     lo: Vec<f64>,
     hi: Vec<f64>,
     order: Vec<(f64, u32)>,
     features: Vec<usize>,
-    /// The positions of a candidate's rows going left, of at most
-    /// [`GATHER`] rows at a time.
+    /// The positions of a candidate's rows, of at most [`GATHER`] rows at
+    /// a time: those going left from the front, those going right from
+    /// the back.
     going: Vec<u32>,
 }
 
@@ -141,10 +145,14 @@ impl Tree {
             };
             Growth::new(input, rows).grow(rng)
         } else {
+            // Rows too many to copy: each is a scattered read of its
+            // targets (a kilobyte for π and b), so the split scores read
+            // each candidate's smaller side only.
             let rows = Indexed {
                 x: input.x,
                 y: input.y,
                 idx,
+                smaller_side: bytes > *input.copy_bytes.end(),
             };
             Growth::new(input, rows).grow(rng)
         }
@@ -360,6 +368,12 @@ trait Layout {
     /// Adds the targets of the row at position `i` to `out`.
     fn add_y(&self, i: usize, out: &mut [f64]);
     fn swap(&mut self, i: usize, j: usize);
+    /// Whether the split scores add each candidate's smaller side (and
+    /// take the other's sums as the node's less those) instead of its left
+    /// side always: half the rows on average, and other roundings.
+    fn smaller_side(&self) -> bool {
+        false
+    }
 }
 
 /// The fit's rows read through row indices, which splits permute: no
@@ -368,6 +382,7 @@ struct Indexed<'a> {
     x: Rows<'a>,
     y: Rows<'a>,
     idx: Vec<u32>,
+    smaller_side: bool,
 }
 
 impl Layout for Indexed<'_> {
@@ -390,6 +405,10 @@ impl Layout for Indexed<'_> {
     #[inline]
     fn swap(&mut self, i: usize, j: usize) {
         self.idx.swap(i, j);
+    }
+
+    fn smaller_side(&self) -> bool {
+        self.smaller_side
     }
 }
 
@@ -506,6 +525,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
             scratch: Scratch {
                 candidates: Vec::new(),
                 left: Vec::new(),
+                right: Vec::new(),
                 n_left: Vec::new(),
                 lo: vec![0.0; d],
                 hi: vec![0.0; d],
@@ -594,7 +614,7 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
                 Some(s) => {
                     let (left, mid) = self.apply(node, lo, hi, &s);
                     stack.push((left + 1, mid, hi, depth + 1));
-                    sums.extend(sum.iter().zip(&s.left).map(|(t, l)| t - l));
+                    sums.extend_from_slice(&s.right);
                     stack.push((left, lo, mid, depth + 1));
                     sums.extend_from_slice(&s.left);
                 }
@@ -614,9 +634,8 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
             let Some(ByGain(o)) = open.pop() else { break };
             let (left, mid) = self.apply(o.node, o.lo, o.hi, &o.split);
             leaves += 1;
-            let right_sum: Vec<f64> = o.sum.iter().zip(&o.split.left).map(|(t, l)| t - l).collect();
             self.consider(left, o.lo, mid, o.depth + 1, o.split.left, rng, &mut open);
-            self.consider(left + 1, mid, o.hi, o.depth + 1, right_sum, rng, &mut open);
+            self.consider(left + 1, mid, o.hi, o.depth + 1, o.split.right, rng, &mut open);
         }
         for ByGain(o) in open.into_sorted_vec() {
             self.leaf(o.node, &o.sum, o.lo, o.hi);
@@ -649,14 +668,15 @@ impl<'a, 'b, L: Layout> Growth<'a, 'b, L> {
     }
 }
 
-/// Variance reduction (times n) of a split, up to the constant parent term.
+/// Variance reduction (times n) of a split, up to the constant parent term,
+/// from its sides' sums.
 #[inline]
-fn score(weights: &[f64], left: &[f64], sum: &[f64], n_left: usize, n: usize) -> f64 {
+fn score(weights: &[f64], left: &[f64], right: &[f64], n_left: usize, n: usize) -> f64 {
     let (nl, nr) = (n_left as f64, (n - n_left) as f64);
     let mut s = 0.0;
     for j in 0..left.len() {
-        let r = sum[j] - left[j];
-        s += weights[j] * (left[j] * left[j] / nl + r * r / nr);
+        let (l, r) = (left[j], right[j]);
+        s += weights[j] * (l * l / nl + r * r / nr);
     }
     s
 }
@@ -693,7 +713,7 @@ fn best_exact<L: Layout>(
     let m = sum.len();
     let min_leaf = input.min_leaf;
     let mut best: Option<Split> = None;
-    let mut left = vec![0.0; m];
+    let (mut left, mut right) = (vec![0.0; m], vec![0.0; m]);
     for f in 0..input.x.cols {
         s.order.clear();
         s.order.extend(range.clone().map(|i| (rows.x(i)[f], i as u32)));
@@ -710,7 +730,11 @@ fn best_exact<L: Layout>(
             if n_left < min_leaf || n - n_left < min_leaf || xv == next {
                 continue;
             }
-            let g = score(input.weights, &left, sum, n_left, n);
+            right
+                .iter_mut()
+                .zip(sum.iter().zip(&left))
+                .for_each(|(r, (t, l))| *r = t - l);
+            let g = score(input.weights, &left, &right, n_left, n);
             if best.as_ref().is_none_or(|b| g > b.gain) {
                 let mut threshold = xv + (next - xv) / 2.0;
                 if threshold >= next {
@@ -721,6 +745,7 @@ fn best_exact<L: Layout>(
                     threshold,
                     gain: g,
                     left: left.clone(),
+                    right: right.clone(),
                 });
             }
         }
@@ -772,39 +797,91 @@ fn best_random<L: Layout>(
     }
     s.left.clear();
     s.left.resize(k * m, 0.0);
+    s.right.clear();
+    s.right.resize(k * m, 0.0);
     s.n_left.clear();
     s.n_left.resize(k, 0);
-    // Per candidate, `GATHER` rows at a time: the positions of the rows
-    // going left (written whatever the side, kept by counting only the
-    // left ones: no branch on the side to mispredict), then their targets
-    // added in row order, as a row-by-row pass would add them.
-    s.going.resize(range.len().min(GATHER), 0);
+    let n = range.len();
+    // Each candidate adds the targets of its left side, row by row, and
+    // takes the right side's sums as the node's less those; with
+    // `smaller_side`, of its smaller side instead (about a quarter of the
+    // node's rows on average instead of half), for which a node of more
+    // than `GATHER` rows counts each candidate's left rows first.
+    let smaller = rows.smaller_side();
+    if smaller && n > GATHER {
+        for i in range.clone() {
+            let x = rows.x(i);
+            for (c, &(f, t)) in s.candidates.iter().enumerate() {
+                s.n_left[c] += usize::from(x[f] <= t);
+            }
+        }
+    }
+    // Per candidate, `GATHER` rows at a time: the positions of the rows,
+    // those going left from the front of the buffer and those going right
+    // from its back (no branch on the side to mispredict), then the added
+    // side's targets in row order.
+    s.going.resize(n.min(GATHER), 0);
     for (c, &(f, t)) in s.candidates.iter().enumerate() {
+        let mut added_left = !smaller || n <= GATHER || 2 * s.n_left[c] <= n;
         let mut lo = range.start;
+        let mut nl_all = 0;
         while lo < range.end {
             let hi = (lo + GATHER).min(range.end);
-            let going = &mut s.going[..hi - lo];
-            let mut nl = 0;
+            let len = hi - lo;
+            let going = &mut s.going[..len];
+            let (mut nl, mut nr) = (0, 0);
             for i in lo..hi {
+                let left = rows.x(i)[f] <= t;
+                // Written at both ends, kept at one: the left count moves
+                // on a left row, the right count on a right one.
                 going[nl] = i as u32;
-                nl += usize::from(rows.x(i)[f] <= t);
+                going[len - 1 - nr] = i as u32;
+                nl += usize::from(left);
+                nr += usize::from(!left);
             }
-            s.n_left[c] += nl;
-            let left = &mut s.left[c * m..(c + 1) * m];
-            for &i in &going[..nl] {
-                rows.add_y(i as usize, left);
+            nl_all += nl;
+            if smaller && n <= GATHER {
+                // One chunk: the node itself, whose sides are now known.
+                added_left = 2 * nl <= n;
+            }
+            if added_left {
+                let acc = &mut s.left[c * m..(c + 1) * m];
+                for &i in &going[..nl] {
+                    rows.add_y(i as usize, acc);
+                }
+            } else {
+                let acc = &mut s.right[c * m..(c + 1) * m];
+                for &i in going[nl..].iter().rev() {
+                    rows.add_y(i as usize, acc);
+                }
             }
             lo = hi;
         }
+        s.n_left[c] = nl_all;
+        let (l, r) = (&mut s.left[c * m..(c + 1) * m], &mut s.right[c * m..(c + 1) * m]);
+        if added_left {
+            r.iter_mut()
+                .zip(sum.iter().zip(l.iter()))
+                .for_each(|(r, (t, l))| *r = t - l);
+        } else {
+            l.iter_mut()
+                .zip(sum.iter().zip(r.iter()))
+                .for_each(|(l, (t, r))| *l = t - r);
+        }
     }
-    let n = range.len();
     let mut best: Option<(usize, f64)> = None;
     for c in 0..k {
         let nl = s.n_left[c];
         if nl < input.min_leaf || n - nl < input.min_leaf {
             continue;
         }
-        let g = score(input.weights, &s.left[c * m..(c + 1) * m], sum, nl, n);
+        let g = score(
+            input.weights,
+            &s.left[c * m..(c + 1) * m],
+            &s.right[c * m..(c + 1) * m],
+            nl,
+            n,
+        );
         if best.is_none_or(|b| g > b.1) {
             best = Some((c, g));
         }
@@ -814,6 +891,7 @@ fn best_random<L: Layout>(
         threshold: s.candidates[c].1,
         gain,
         left: s.left[c * m..(c + 1) * m].to_vec(),
+        right: s.right[c * m..(c + 1) * m].to_vec(),
     })
 }
 
@@ -826,7 +904,7 @@ fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, thres
         // itself: the same order, and through indices no branch on the
         // side to mispredict (a copy still skips a row's swap with itself).
         let left = rows.x(i)[feature] <= threshold;
-        rows.swap(i, if left { mid } else { i });
+        rows.swap(i, std::hint::select_unpredictable(left, mid, i));
         mid += usize::from(left);
     }
     mid
@@ -938,4 +1016,101 @@ fn solve(g: &mut [f64], r: &mut [f64], d: usize, m: usize) -> Option<Vec<f64>> {
         }
     }
     Some((0..d * m).map(|i| r[i] / g[(i / m) * d + i / m]).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A node's rows read through indices, and the random split chosen
+    /// for each of eight seeds.
+    struct Node8 {
+        x: Vec<f64>,
+        y: Vec<f64>,
+        sum: Vec<f64>,
+        splits: Vec<Split>,
+    }
+
+    fn splits_of(n: usize, smaller_side: bool) -> Node8 {
+        let mut rng = Rng::new(11);
+        let x: Vec<f64> = (0..2 * n).map(|_| rng.uniform()).collect();
+        // Targets with no exact sums: a side's sum and the total less the
+        // other side's differ in their last bits.
+        let y: Vec<f64> = (0..2 * n).map(|_| 0.1 + rng.uniform()).collect();
+        let input = FitInput {
+            x: Rows::new(&x, 2),
+            y: Rows::new(&y, 2),
+            weights: &[1.0, 1.0],
+            min_leaf: 1,
+            max_depth: 0,
+            splitter: Splitter::Random { candidates: 0 },
+            max_leaves: 0,
+            copy_bytes: 0..=0,
+            trends: false,
+        };
+        let rows = Indexed {
+            x: input.x,
+            y: input.y,
+            idx: (0..n as u32).collect(),
+            smaller_side,
+        };
+        let mut growth = Growth::new(&input, rows);
+        let sum = (0..n).fold(vec![0.0; 2], |mut s, i| {
+            growth.rows.add_y(i, &mut s);
+            s
+        });
+        let splits = (1..=8)
+            .map(|seed| {
+                best_random(
+                    &input,
+                    &growth.rows,
+                    0..n,
+                    &sum,
+                    &mut Rng::new(seed),
+                    &mut growth.scratch,
+                    2,
+                )
+                .expect("a split")
+            })
+            .collect();
+        Node8 { x, y, sum, splits }
+    }
+
+    #[test]
+    fn the_split_scores_add_the_left_side_or_the_smaller_one_in_row_order() {
+        // 3,000 rows (one gather) and 9,000 (three, the sides counted
+        // first when adding the smaller side).
+        for n in [3_000, 9_000] {
+            let (mut right_added, mut differ) = (0, 0);
+            for smaller_side in [false, true] {
+                let node = splits_of(n, smaller_side);
+                for s in &node.splits {
+                    let goes_left = |i: usize| node.x[2 * i + s.feature] <= s.threshold;
+                    let side_sum = |l: bool| {
+                        (0..n).filter(|&i| goes_left(i) == l).fold(vec![0.0; 2], |mut a, i| {
+                            a[0] += node.y[2 * i];
+                            a[1] += node.y[2 * i + 1];
+                            a
+                        })
+                    };
+                    let less = |a: &[f64]| node.sum.iter().zip(a).map(|(t, v)| t - v).collect::<Vec<f64>>();
+                    let n_left = (0..n).filter(|&i| goes_left(i)).count();
+                    let (l, r) = (side_sum(true), side_sum(false));
+                    if smaller_side && 2 * n_left > n {
+                        right_added += 1;
+                        assert_eq!((&s.left, &s.right), (&less(&r), &r), "n {n}: the right side added");
+                        differ += usize::from(s.left != l);
+                    } else {
+                        assert_eq!((&s.left, &s.right), (&l, &less(&l)), "n {n}: the left side added");
+                    }
+                }
+            }
+            // The cases tell the two ways apart: some added the right side,
+            // and some of those sums differ from the left side's in the bits.
+            assert!(
+                right_added > 0 && differ > 0,
+                "n {n}: {right_added} right sides added, {differ} differing"
+            );
+        }
+    }
 }
