@@ -626,3 +626,66 @@ fn a_split_over_several_gathers_sums_every_row_once_in_row_order() {
         assert_eq!(at(false), f64::from(want_right), "output {o}, right leaf");
     }
 }
+
+#[test]
+fn the_avx2_build_of_the_hot_loops_fits_and_predicts_the_same_bits() {
+    use super::tree::{FitInput, Splitter};
+    // 6,000 rows (two gathers of the split scores), 42 outputs (the
+    // Q-functions' at 21 budgets: whole vectors and a remainder), targets
+    // with no exact sums; the rows read through their indices (adding the
+    // left side, or the smaller one) and from a copy.
+    let (n, m) = (6_000, 42);
+    let mut rng = Rng::new(21);
+    let x: Vec<f64> = (0..2 * n).map(|_| rng.uniform()).collect();
+    let y: Vec<f64> = (0..n * m)
+        .map(|k| (k % m) as f64 * x[2 * (k / m)] + 0.1 * rng.uniform())
+        .collect();
+    let weights: Vec<f64> = (0..m).map(|j| 1.0 + j as f64 / m as f64).collect();
+    let bytes = n * (2 + m) * 8;
+    let layouts = [bytes + 1..=usize::MAX, 0..=bytes - 1, 0..=usize::MAX];
+    let queries: Vec<f64> = (0..2 * 500).map(|_| rng.uniform()).collect();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let run = |baseline: bool| {
+        pool.install(|| {
+            BASELINE.set(baseline);
+            let trees: Vec<Tree> = layouts
+                .iter()
+                .map(|copy_bytes| {
+                    let input = FitInput {
+                        x: Rows::new(&x, 2),
+                        y: Rows::new(&y, m),
+                        weights: &weights,
+                        min_leaf: 3,
+                        max_depth: 0,
+                        splitter: Splitter::Random { candidates: 2 },
+                        max_leaves: 0,
+                        copy_bytes: copy_bytes.clone(),
+                        trends: false,
+                    };
+                    Tree::fit(&input, &mut Rng::new(5))
+                })
+                .collect();
+            let forest = extra(4).fit(Rows::new(&x, 2), Rows::new(&y, m), 9);
+            let mut p = vec![0.0; 500 * m];
+            forest.predict_bound_into(&queries, &mut p, 0.5);
+            BASELINE.set(false);
+            (trees, forest, p)
+        })
+    };
+    let (base, fast) = (run(true), run(false));
+    assert!(
+        base.0.iter().all(|t| t.node_count() > 1000),
+        "trees of {:?} nodes",
+        base.0.iter().map(Tree::node_count).collect::<Vec<_>>()
+    );
+    assert_eq!(base.0, fast.0, "the trees of the three layouts");
+    assert_eq!(base.1, fast.1, "the forest");
+    assert!(
+        base.2.iter().zip(&fast.2).all(|(a, b)| a.to_bits() == b.to_bits()),
+        "the predictions"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if !std::arch::is_x86_feature_detected!("avx2") {
+        eprintln!("this CPU has no AVX2: the baseline compared with itself");
+    }
+}
