@@ -341,17 +341,7 @@ impl Forest {
         }
     }
 
-    /// Predicts up to [`PREDICT_CHUNK`] rows. Built for the baseline
-    /// and for AVX2 ([`super::hot`]).
     fn predict_chunk(&self, x: &[f64], out: &mut [f64], kappa: f64) {
-        super::hot(
-            #[inline(always)]
-            || self.predict_chunk_body(x, out, kappa),
-        );
-    }
-
-    #[inline(always)]
-    fn predict_chunk_body(&self, x: &[f64], out: &mut [f64], kappa: f64) {
         let (d, m) = (self.n_features, self.n_outputs);
         out.iter_mut().for_each(|o| *o = 0.0);
         let mut squares = vec![0.0; if kappa > 0.0 { out.len() } else { 0 }];

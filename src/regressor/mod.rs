@@ -44,36 +44,5 @@ impl<'a> Rows<'a> {
     }
 }
 
-/// Runs `f`, the hot loop of a fit (the split scores, the partition) or of
-/// a prediction, compiled for AVX2 where the CPU has it (`x86_64`, detected
-/// once by std) and for the baseline otherwise: the same additions and
-/// comparisons in the same order (four doubles to an instruction instead of
-/// two, no fused multiply-add), so the same bits on every CPU.
-#[inline(always)]
-pub(crate) fn hot<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(test)]
-    if BASELINE.with(std::cell::Cell::get) {
-        return f();
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        /// `f` inlined into a function built for AVX2.
-        #[target_feature(enable = "avx2")]
-        fn avx2<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        // SAFETY: the CPU has AVX2, the one feature `avx2` is built for.
-        #[allow(unsafe_code)]
-        return unsafe { avx2(f) };
-    }
-    f()
-}
-
-#[cfg(test)]
-thread_local! {
-    /// A test's choice of the baseline loops on its thread, whatever the CPU.
-    pub(crate) static BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
 #[cfg(test)]
 mod tests;

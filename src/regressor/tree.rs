@@ -758,25 +758,8 @@ const GATHER: usize = 4096;
 
 /// Extra-trees: draw the candidate splits (a uniform threshold in the node's
 /// range of a random non-constant feature, one per feature by default), then
-/// score them all in a single pass over the node's rows. Built for the
-/// baseline and for AVX2 ([`super::hot`]).
+/// score them all in a single pass over the node's rows.
 fn best_random<L: Layout>(
-    input: &FitInput<'_>,
-    rows: &L,
-    range: Range<usize>,
-    sum: &[f64],
-    rng: &mut Rng,
-    s: &mut Scratch,
-    candidates: usize,
-) -> Option<Split> {
-    super::hot(
-        #[inline(always)]
-        || best_random_body(input, rows, range, sum, rng, s, candidates),
-    )
-}
-
-#[inline(always)]
-fn best_random_body<L: Layout>(
     input: &FitInput<'_>,
     rows: &L,
     range: Range<usize>,
@@ -913,16 +896,8 @@ fn best_random_body<L: Layout>(
 }
 
 /// Moves the rows of `range` going left to its front; returns the position
-/// of the first going right. Built for the baseline and for AVX2 ([`super::hot`]).
+/// of the first going right.
 fn partition<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, threshold: f64) -> usize {
-    super::hot(
-        #[inline(always)]
-        || partition_body(rows, range, feature, threshold),
-    )
-}
-
-#[inline(always)]
-fn partition_body<L: Layout>(rows: &mut L, range: Range<usize>, feature: usize, threshold: f64) -> usize {
     let mut mid = range.start;
     for i in range {
         // A left row swaps with the first right one, a right row with
