@@ -258,6 +258,16 @@ pub struct TrainArgs {
     /// lagrange]
     #[arg(long)]
     pub start_neighbours: Option<crate::params::StartNeighbours>,
+    /// The minimum rows of a leaf of the forests that value the next
+    /// states in the Bellman targets, grown beside the Q-functions on the
+    /// same targets (one per fold when cross-fitting); the Q-functions
+    /// (--min-leaf) still choose the actions. Smaller leaves value a next
+    /// state by fewer of its neighbours: with --algo lagrange, 2 keeps the
+    /// budgets of the quality suite for more reward at 15,000 transitions
+    /// (docs/quality.md), training 2 to 3 times as long. Config key
+    /// `value_min_leaf`; 0 for the Q-functions. [default: 0]
+    #[arg(long)]
+    pub value_min_leaf: Option<usize>,
     /// BFTQ: read every Q_c as the trees' mean plus this many times their
     /// standard deviation (an upper bound where they disagree on the cost),
     /// in training and serving. [default: 0]

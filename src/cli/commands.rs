@@ -77,6 +77,7 @@ fn train_params(a: &TrainArgs) -> Result<TrainParams> {
         cost_kappa,
         floors,
         lambdas,
+        value_min_leaf,
         seed
     );
     // A Lagrangian model's defaults: the price grid, cross-fitted targets

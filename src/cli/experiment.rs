@@ -109,6 +109,10 @@ pub struct ExperimentArgs {
     /// trees); 0 for the trees. [default: auto]
     #[arg(long)]
     pub start_neighbours: Option<crate::params::StartNeighbours>,
+    /// Suite: the value forests' minimum leaf for every method, as `bftq
+    /// train --value-min-leaf`. [default: 0]
+    #[arg(long)]
+    pub value_min_leaf: Option<usize>,
     /// World JSON for fig6; default: the built-in 5x5 world.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -242,6 +246,9 @@ fn suite_config(a: &ExperimentArgs) -> SuiteConfig {
     }
     if let Some(v) = a.start_neighbours {
         cfg.lagrange_start_neighbours = v;
+    }
+    if let Some(v) = a.value_min_leaf {
+        cfg.train.value_min_leaf = v;
     }
     cfg
 }

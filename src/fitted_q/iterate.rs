@@ -80,6 +80,10 @@ pub(crate) fn iterate(
     // Targets, `n x k x [r, c]`; with Q = 0 they are the immediate (r, c).
     let mut targets: Vec<f64> = (0..n).flat_map(|i| immediate(batch, i, k)).collect();
     let mut q = Current::None;
+    // The forests that value the next states when they are not `q`
+    // (`value_min_leaf`): one, or one per fold, each valuing the rows it
+    // was not fitted on.
+    let mut valuers: Vec<QFunctions> = Vec::new();
     let mut report = TrainReport::default();
     let mut chunk = Chunk::default();
     obs.start(p.iterations);
@@ -89,7 +93,16 @@ pub(crate) fn iterate(
         let size = chunk_size(CHUNK_ROWS);
         for lo in (0..n).step_by(size) {
             let rows = lo..(lo + size).min(n);
-            chunk.update(batch, n_actions, grid, &q, rows, bootstrap, &mut targets, &mut sums);
+            chunk.update(
+                batch,
+                n_actions,
+                grid,
+                (&q, &valuers),
+                rows,
+                bootstrap,
+                &mut targets,
+                &mut sums,
+            );
         }
         let (prediction_s, solve_s) = (sums.prediction_s, sums.solve_s);
         let residual = |o: usize| sums.residual[o].rms();
@@ -100,6 +113,8 @@ pub(crate) fn iterate(
         // Past `freeze_after`, the trees keep the splits they had and their
         // leaves take the new targets' means.
         let frozen = p.freeze_after > 0 && iteration > p.freeze_after;
+        // The last iteration's Q-functions value nothing.
+        let value_forest = params.value_forest().filter(|_| !last);
         let previous = std::mem::replace(&mut q, Current::None);
         q = if let Some(folds) = folds.as_ref().filter(|_| !last) {
             let old = match previous {
@@ -107,16 +122,54 @@ pub(crate) fn iterate(
                 _ => None,
             };
             let [a, b] = [0, 1].map(|f| old.as_ref().map(|qs| &qs[f]));
+            valuers = match value_forest {
+                Some(&vf) => vec![
+                    fit_q(&folds[0], &targets, d, grid, params, iteration + (1 << 13), None, vf),
+                    fit_q(&folds[1], &targets, d, grid, params, iteration + (3 << 12), None, vf),
+                ],
+                None => Vec::new(),
+            };
             Current::Folds(Box::new([
-                fit_q(&folds[0], &targets, d, grid, params, iteration, a),
-                fit_q(&folds[1], &targets, d, grid, params, iteration + (1 << 12), b),
+                fit_q(&folds[0], &targets, d, grid, params, iteration, a, *params.forest()),
+                fit_q(
+                    &folds[1],
+                    &targets,
+                    d,
+                    grid,
+                    params,
+                    iteration + (1 << 12),
+                    b,
+                    *params.forest(),
+                ),
             ]))
         } else {
             let old = match &previous {
                 Current::One(q) if frozen => Some(q),
                 _ => None,
             };
-            Current::One(fit_q(by_action, &targets, d, grid, params, iteration, old))
+            valuers = match value_forest {
+                Some(&vf) => vec![fit_q(
+                    by_action,
+                    &targets,
+                    d,
+                    grid,
+                    params,
+                    iteration + (1 << 13),
+                    None,
+                    vf,
+                )],
+                None => Vec::new(),
+            };
+            Current::One(fit_q(
+                by_action,
+                &targets,
+                d,
+                grid,
+                params,
+                iteration,
+                old,
+                *params.forest(),
+            ))
         };
         let r = IterationReport {
             iteration,
@@ -214,7 +267,7 @@ impl Chunk {
         batch: &Batch,
         n_actions: usize,
         grid: &[f64],
-        q: &Current,
+        (q, valuers): (&Current, &[QFunctions]),
         rows: std::ops::Range<usize>,
         bootstrap: &Bootstrap<'_>,
         targets: &mut [f64],
@@ -285,6 +338,29 @@ impl Chunk {
                 }
             }
         }
+        match valuers {
+            [v] => v.predict(
+                &self.live_next,
+                batch.state_dim,
+                grid,
+                &mut self.q_other,
+                &mut self.scratch,
+            ),
+            [v0, v1] => {
+                // Each fold's rows valued by the other fold's forest.
+                let block = n_actions * k2;
+                for (f, v) in [v0, v1].into_iter().enumerate() {
+                    let mut out = std::mem::take(&mut self.folds[f]);
+                    v.predict(&self.live_next, batch.state_dim, grid, &mut out, &mut self.scratch);
+                    for (j, _) in self.live.iter().enumerate().filter(|&(_, &i)| fold(i) != f) {
+                        let r = j * block..(j + 1) * block;
+                        self.q_other[r.clone()].copy_from_slice(&out[r]);
+                    }
+                    self.folds[f] = out;
+                }
+            }
+            _ => {}
+        }
         sums.prediction_s += t.elapsed().as_secs_f64();
         self.old.clear();
         self.old.extend_from_slice(&targets[span.clone()]);
@@ -297,6 +373,7 @@ impl Chunk {
                     .for_each(|(t, v)| *t = v);
             }
             let value = match q {
+                _ if !valuers.is_empty() => &self.q_other,
                 Current::Folds(_) => &self.q_other,
                 Current::One(q) if q.has_trends() => &self.q_other,
                 _ => &self.q_next,
@@ -350,7 +427,9 @@ impl Chunk {
 
 /// Fits one (Q_r, Q_c) budget model per action on its rows' targets; with
 /// `frozen` (the same rows' Q-functions of the previous iteration), refits
-/// their trees' leaves instead of growing new trees.
+/// their trees' leaves instead of growing new trees. The regressor is
+/// `forest`: the settings', or the value forests'.
+#[allow(clippy::too_many_arguments)]
 fn fit_q(
     by: &ByAction,
     targets: &[f64],
@@ -359,9 +438,9 @@ fn fit_q(
     params: &ValidTrainParams,
     iteration: usize,
     frozen: Option<&QFunctions>,
+    forest: crate::params::ValidForestParams,
 ) -> QFunctions {
     let p = params.get();
-    let forest = *params.forest();
     let k2 = grid.len() * 2;
     let y = |a: usize| -> Vec<f64> {
         by.rows[a]

@@ -140,7 +140,13 @@ pub fn estimate(batch: &Batch, n_actions: usize, params: &ValidTrainParams) -> M
     // Fitting one action's Q: the current set, the new one, the action's
     // regression targets and the trees being grown; cross-fitting keeps
     // the two folds' sets beside the new one.
-    let q_sets = if p.cross_fit { 3.0 } else { 2.0 };
+    // Value forests (`value_min_leaf`): as many sets beside them, of
+    // leaves as much smaller.
+    let value_sets = match p.value_min_leaf {
+        0 => 0.0,
+        v => (if p.cross_fit { 2.0 } else { 1.0 }) * (p.regressor.min_leaf.max(1) as f64 / v as f64).max(1.0),
+    };
+    let q_sets = if p.cross_fit { 3.0 } else { 2.0 } + value_sets;
     // With `split_budgets`, the trees grow on a copy of the scored
     // outputs alone (the share `scored` of them), beside the targets.
     let scored = match (p.budget_mode, p.regressor.split_budgets) {

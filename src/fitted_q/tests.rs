@@ -573,6 +573,16 @@ fn cross_fitted_leaf_trends_value_each_fold_by_the_others() {
     // (36 + 60 + 0.5 · 6 · (210 + 16)/11) / 12 = 289/22. Valued by their own
     // fold's trends it would be (96 + 3 · (116 + 10)/11) / 12 = 8 + 31.5/11;
     // by the other fold's means (96 + 3 · 16) / 12 = 12.
+    let batch = two_folds();
+    let trended = two_lagrange_iterations(&batch, 7, true, true)[0];
+    assert!((trended - 289.0 / 22.0).abs() < 1e-5, "{trended}");
+    assert!((two_lagrange_iterations(&batch, 7, true, false)[0] - 12.0).abs() < 1e-5);
+}
+
+/// One action, rows alternating folds: fold 0 x = 0..5 with r = 2x + 1,
+/// each moving to x = 5; fold 1 x = 0..5 with r = 4x, each moving to x = 0;
+/// no cost.
+fn two_folds() -> Batch {
     let mut batch = Batch::new(1, 1);
     for i in 0..12 {
         let x = [(i / 2) as f64];
@@ -589,9 +599,7 @@ fn cross_fitted_leaf_trends_value_each_fold_by_the_others() {
             done: false,
         });
     }
-    let trended = two_lagrange_iterations(&batch, 7, true, true)[0];
-    assert!((trended - 289.0 / 22.0).abs() < 1e-5, "{trended}");
-    assert!((two_lagrange_iterations(&batch, 7, true, false)[0] - 12.0).abs() < 1e-5);
+    batch
 }
 
 /// One action, states x = 0..5 with r = 2x + 1 and no cost, each moving
@@ -636,4 +644,64 @@ fn two_lagrange_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, tren
         .q
         .predict(&[0.0], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
     q
+}
+
+/// [`two_lagrange_iterations`] with value forests of leaves of at least
+/// `value_min_leaf` rows.
+fn two_valued_iterations(batch: &Batch, min_leaf: usize, cross_fit: bool, value_min_leaf: usize) -> f64 {
+    let mut p = two_lagrange_params(min_leaf, cross_fit, false);
+    p.value_min_leaf = value_min_leaf;
+    let policy = policy_of(batch, p);
+    let mut q = Vec::new();
+    policy.prices()[0]
+        .q
+        .predict(&[0.0], 1, &crate::policy::FTQ_GRID, &mut q, &mut Default::default());
+    assert_eq!(q[1], 0.0, "no cost");
+    q[0]
+}
+
+#[test]
+fn value_forests_value_the_next_states_and_the_q_functions_keep_their_leaves() {
+    // `rising_to_five`: x = 0..5, r = 2x + 1, every row moving to x = 5;
+    // γ = 0.5, two iterations, the Q-functions one leaf of all six rows
+    // (min leaf 4). A value forest of leaves of one row is iteration 1's
+    // targets at each row: r = 11 at x = 5, so iteration 2's targets are
+    // r + 5.5 and the served leaf's mean 6 + 5.5 = 11.5. Valued by the
+    // Q-functions' own leaf (mean 6): 6 + 3 = 9. A value forest of leaves
+    // of 4 rows is that one leaf again: 9.
+    let batch = rising_to_five();
+    assert!((two_valued_iterations(&batch, 4, false, 1) - 11.5).abs() < 1e-9);
+    assert!((two_valued_iterations(&batch, 4, false, 0) - 9.0).abs() < 1e-9);
+    assert!((two_valued_iterations(&batch, 4, false, 4) - 9.0).abs() < 1e-9);
+}
+
+#[test]
+fn cross_fitted_value_forests_value_each_fold_by_the_others() {
+    // Rows alternate folds. Fold 0: x = 0..5, r = 2x + 1, each moving to
+    // x = 5; fold 1: x = 0..5, r = 4x, each moving to x = 0. The
+    // Q-functions one leaf per fold (min leaf 7), γ = 0.5, two iterations;
+    // value forests of one-row leaves: fold 0's is 2x + 1, fold 1's 4x.
+    // Iteration 2 values fold 0's rows by fold 1's forest at 5 (20) and
+    // fold 1's by fold 0's at 0 (1): the served leaf's mean is
+    // (36 + 6 · 10 + 60 + 6 · 0.5) / 12 = 13.25. By their own fold's value
+    // forests it would be (36 + 6 · 5.5 + 60 + 0) / 12 = 10.75; by the
+    // other fold's one-leaf Q-functions (means 6 and 10), 12.
+    let batch = two_folds();
+    let valued = two_valued_iterations(&batch, 7, true, 1);
+    assert!((valued - 13.25).abs() < 1e-9, "{valued}");
+    assert!((two_valued_iterations(&batch, 7, true, 0) - 12.0).abs() < 1e-9);
+}
+
+#[test]
+fn value_forests_are_refused_beside_leaf_trends_and_left_out_of_a_record_at_0() {
+    let mut p = two_lagrange_params(4, false, true);
+    p.value_min_leaf = 2;
+    let e = p.check().expect_err("refused");
+    assert!(e.to_string().contains("value_min_leaf"), "{e}");
+    let json = |p: &TrainParams| serde_json::to_string(p).expect("json");
+    let mut q = TrainParams::default();
+    assert!(!json(&q).contains("value_min_leaf"));
+    q.value_min_leaf = 2;
+    assert!(json(&q).contains("\"value_min_leaf\":2"), "{}", json(&q));
+    assert_eq!(serde_json::from_str::<TrainParams>(&json(&q)).expect("read back"), q);
 }

@@ -102,6 +102,17 @@ pub struct TrainParams {
     /// trees. Left out of the record when 0.
     #[serde(skip_serializing_if = "StartNeighbours::is_off")]
     pub start_neighbours: StartNeighbours,
+    /// The minimum rows of a leaf of the forests that value the next states
+    /// in the Bellman targets, grown beside the Q-functions at each
+    /// iteration on the same targets (when cross-fitting, one per fold,
+    /// valuing the other fold's rows); the Q-functions, with the
+    /// regressor's `min_leaf`, still choose every action and mixture.
+    /// Smaller leaves average the values of fewer states, and a leaf that
+    /// reaches from a safe state to a risky one makes both look alike
+    /// (docs/quality.md). 0 (the default): the Q-functions value too. Left
+    /// out of the record when 0.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub value_min_leaf: usize,
     pub regressor: ForestParams,
     pub seed: u64,
     /// Number of actions (default: the largest index in the batch + 1).
@@ -132,6 +143,7 @@ impl Default for TrainParams {
             floors: Vec::new(),
             lambdas: Vec::new(),
             start_neighbours: StartNeighbours::Off,
+            value_min_leaf: 0,
             regressor: ForestParams::default(),
             seed: 0,
             actions: None,
@@ -267,6 +279,8 @@ pub const DEFAULT_LAMBDAS: [f64; 13] = [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0,
 pub struct ValidTrainParams {
     params: TrainParams,
     forest: ValidForestParams,
+    /// The regressor with `value_min_leaf`, when set.
+    value_forest: Option<ValidForestParams>,
     grid: Vec<f64>,
 }
 
@@ -324,6 +338,13 @@ impl TrainParams {
                 true,
             ));
         }
+        if self.value_min_leaf > 0 && self.regressor.leaf_trends {
+            return Err(ParamsError::new(
+                "value_min_leaf",
+                "0 with leaf_trends (the trends value the next states)",
+                self.value_min_leaf,
+            ));
+        }
         if !self.start_neighbours.is_off() && self.algo != Algorithm::Lagrange {
             return Err(ParamsError::new(
                 "start_neighbours",
@@ -369,10 +390,25 @@ impl TrainParams {
         self.check_floors()?;
         self.check_lambdas()?;
         let forest = self.regressor.check()?;
+        let value_forest = match self.value_min_leaf {
+            0 => None,
+            v => Some(
+                ForestParams {
+                    min_leaf: v,
+                    ..self.regressor
+                }
+                .check()
+                .map_err(|e| match e.name {
+                    "min_leaf" => ParamsError::new("value_min_leaf", e.expected, v),
+                    _ => e,
+                })?,
+            ),
+        };
         let grid = budget_grid(self.budget_max, self.budget_steps);
         Ok(ValidTrainParams {
             params: self,
             forest,
+            value_forest,
             grid,
         })
     }
@@ -451,6 +487,12 @@ impl ValidTrainParams {
     /// The checked regressor settings.
     pub fn forest(&self) -> &ValidForestParams {
         &self.forest
+    }
+
+    /// The regressor of the forests that value the next states, when they
+    /// are not the Q-functions themselves (`value_min_leaf`).
+    pub fn value_forest(&self) -> Option<&ValidForestParams> {
+        self.value_forest.as_ref()
     }
 
     /// The budget grid, shared by training and SOLVE.
