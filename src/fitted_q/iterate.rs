@@ -321,8 +321,14 @@ impl Chunk {
                     self.q_next[r.clone()].copy_from_slice(&self.folds[fold(i)][r.clone()]);
                     self.q_other[r.clone()].copy_from_slice(&self.folds[1 - fold(i)][r]);
                 }
-                for (f, q) in qs.iter().enumerate().filter(|(_, q)| q.has_trends()) {
-                    // Fold f values the other fold's rows from its trends.
+                for (f, q) in qs.iter().enumerate() {
+                    // Fold f values the other fold's rows by its value
+                    // forest, or from its trends; otherwise by its leaves'
+                    // means, copied above.
+                    let value = valuers.get(f);
+                    if value.is_none() && !q.has_trends() {
+                        continue;
+                    }
                     let mine = || self.live.iter().enumerate().filter(|&(_, &i)| fold(i) != f);
                     self.valued.clear();
                     for (j, _) in mine() {
@@ -330,7 +336,10 @@ impl Chunk {
                         self.valued.extend_from_slice(&self.live_next[j * d..(j + 1) * d]);
                     }
                     let mut out = std::mem::take(&mut self.folds[f]);
-                    q.predict_trends_rows(&self.valued, batch.state_dim, grid, &mut out);
+                    match value {
+                        Some(v) => v.predict(&self.valued, batch.state_dim, grid, &mut out, &mut self.scratch),
+                        None => q.predict_trends_rows(&self.valued, batch.state_dim, grid, &mut out),
+                    }
                     for ((j, _), v) in mine().zip(out.chunks_exact(block)) {
                         self.q_other[j * block..(j + 1) * block].copy_from_slice(v);
                     }
@@ -338,28 +347,14 @@ impl Chunk {
                 }
             }
         }
-        match valuers {
-            [v] => v.predict(
+        if let ([v], Current::One(_)) = (valuers, q) {
+            v.predict(
                 &self.live_next,
                 batch.state_dim,
                 grid,
                 &mut self.q_other,
                 &mut self.scratch,
-            ),
-            [v0, v1] => {
-                // Each fold's rows valued by the other fold's forest.
-                let block = n_actions * k2;
-                for (f, v) in [v0, v1].into_iter().enumerate() {
-                    let mut out = std::mem::take(&mut self.folds[f]);
-                    v.predict(&self.live_next, batch.state_dim, grid, &mut out, &mut self.scratch);
-                    for (j, _) in self.live.iter().enumerate().filter(|&(_, &i)| fold(i) != f) {
-                        let r = j * block..(j + 1) * block;
-                        self.q_other[r.clone()].copy_from_slice(&out[r]);
-                    }
-                    self.folds[f] = out;
-                }
-            }
-            _ => {}
+            );
         }
         sums.prediction_s += t.elapsed().as_secs_f64();
         self.old.clear();
